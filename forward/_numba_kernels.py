@@ -1,0 +1,110 @@
+"""Compiled kernels for the fast evaluator (optional: numba is not required).
+
+The loops are written branch-free with the polynomial degree fixed at compile
+time, so LLVM unrolls the Horner recurrence and vectorises across elements
+(SIMD), and ``prange`` spreads the elements over the cores. Kernels compile
+on first use and are cached on disk. The numpy path in :mod:`.universal`
+computes the same numbers; a test checks that they agree to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .universal import DEGREE, NPIECES, PI_HI, PI_LO, U_SCALE, V_SCALE, XI_SPLIT
+
+__all__ = ["tip", "universal"]
+
+_HALF_PI = 0.5 * PI_HI
+_LO = PI_LO
+_DEG = DEGREE
+_NP = NPIECES
+_FLAGS = {"contract", "nsz"}  # FMA contraction and signed zeros only: inf and nan are kept
+_opts = {"cache": True, "fastmath": _FLAGS, "error_model": "numpy", "nogil": True}
+
+
+@numba.njit(inline="always", **_opts)
+def _eval(a, coef, mode, below, beyond):
+    """One universal function at |xi| = a; ``coef`` is [k, side * NPIECES + piece].
+
+    mode: how the collapse-side table relates to the value (see universal.MODES).
+    """
+    near = a >= XI_SPLIT
+    arg = (PI_HI - a) + _LO if near else (a - _HALF_PI) - 0.5 * _LO
+    w = math.sqrt(max(arg, 0.0))
+    s = w * (V_SCALE if near else U_SCALE)
+    i = min(int(s), _NP - 1)
+    t = 2.0 * (s - i) - 1.0
+    col = i + (_NP if near else 0)
+    acc = coef[_DEG, col]
+    for k in range(_DEG - 1, -1, -1):
+        acc = acc * t + coef[k, col]
+    iw = 1.0 / w
+    if mode == 0:  # value = table / v
+        f = acc * iw
+    elif mode == 1:  # value = table
+        f = acc
+    elif mode == 2:  # value = table / v^3
+        f = acc * (iw * iw * iw)
+    else:  # value = pi - v * table (the wrinkle angle)
+        f = PI_HI - acc * w
+    r = f if near else acc
+    r = below if a <= _HALF_PI else r
+    return beyond if a >= PI_HI else r
+
+
+@numba.njit(parallel=True, **_opts)
+def _universal_kernel(xi, coef, mode, below, beyond, out):
+    for j in numba.prange(xi.shape[0]):
+        out[j] = _eval(abs(xi[j]), coef, mode, below, beyond)
+
+
+def universal(xi: np.ndarray, coef: np.ndarray, mode: int, below: float, beyond: float):
+    """Evaluate one tabulated universal function at float64 ``xi`` (any shape)."""
+    flat = np.ascontiguousarray(xi).reshape(-1)
+    out = np.empty_like(flat)
+    _universal_kernel(flat, coef, mode, below, beyond, out)
+    return out.reshape(xi.shape)
+
+
+@numba.njit(parallel=True, **_opts)
+def _tip_kernel(Q, L, p, R, t, E, sQ, sL, sp, sR, st, sE, coef, mode, power, out):
+    # power 3: tip deflection Q L^3 / (3 pi E t R^3) h(xi_L)
+    # power 2: tip slope Q L^2 / (2 pi E t R^3) g(xi_L)
+    for j in numba.prange(out.shape[0]):
+        q = Q[j * sQ]
+        r = R[j * sR]
+        lr = L[j * sL] / r
+        xi = (q / p[j * sp]) * lr / (r * r)
+        f = _eval(abs(xi), coef, mode, 1.0, math.inf)
+        if power == 3:
+            y = (q / E[j * sE]) * (lr * lr * lr) / (3.0 * math.pi * t[j * st]) * f
+        else:
+            y = (q / E[j * sE]) * (lr * lr) / (2.0 * math.pi * t[j * st] * r) * f
+        out[j] = 0.0 if q == 0.0 else y
+
+
+def flat_broadcast(*arrays: np.ndarray):
+    """1-D views of broadcast inputs with a stride of 0 (scalar) or 1 (full), and the shape."""
+    shape = np.broadcast_shapes(*(a.shape for a in arrays))
+    flats, strides = [], []
+    for a in arrays:
+        if a.size == 1:
+            flats.append(a.reshape(1))
+            strides.append(0)
+        else:
+            b = a if a.shape == shape else np.broadcast_to(a, shape)
+            flats.append(np.ascontiguousarray(b).reshape(-1))
+            strides.append(1)
+    return flats, strides, shape
+
+
+def tip(Q, L, p, R, t, E, coef: np.ndarray, mode: int, power: int) -> np.ndarray:
+    """Tip deflection (``power = 3``) or tip slope (``power = 2``) over broadcast SI inputs."""
+    flats, strides, shape = flat_broadcast(Q, L, p, R, t, E)
+    out = np.empty(math.prod(shape))
+    _tip_kernel(*flats, *strides, coef, mode, power, out)
+    return out.reshape(shape)

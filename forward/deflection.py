@@ -1,0 +1,184 @@
+"""Deflection of the clamped inflated cantilever under a tip load (seed eqs. 1–9).
+
+x is measured from the tip, y is positive downward, and the root x = L is
+clamped: y(L) = y'(L) = 0. With xi_L = Q L / (p R^3),
+
+    y(0)     = Q L^3 / (3 pi E t R^3) h(xi_L)                    (tip deflection)
+    slope(0) = Q L^2 / (2 pi E t R^3) g(xi_L)                    (tip slope)
+    y(x)     = Q L^3 / (3 pi E t R^3) [h_L - r^3 h_x - 3/2 r (g_L - r^2 g_x)],  r = x / L
+
+where h_x = h(r xi_L), g_x = g(r xi_L); see :mod:`.universal` for h and g.
+The profile form follows from y(x) = integral_x^L (s - x) y''(s) ds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import solvers
+from ._validate import as_float, check_law, finite, positive
+from .universal import (
+    COLLAPSE_XI,
+    HORNER,
+    H,
+    _law_index,
+    _mode,
+    _numba,
+    deflection_factor,
+    deflection_factor_limit,
+    slope_factor,
+)
+
+__all__ = ["deflection_profile", "max_tip_deflection", "tip_deflection", "tip_slope"]
+
+METHODS = ("fast", "quad", "ode", "poly5")
+
+
+def _inputs(load, length, pressure, radius, thickness, modulus):
+    return (
+        finite("load", load, "N"),
+        positive("length", length, "m"),
+        positive("pressure", pressure, "Pa"),
+        positive("radius", radius, "m"),
+        positive("thickness", thickness, "m"),
+        positive("modulus", modulus, "Pa"),
+    )
+
+
+def _tip(q, load, length, pressure, radius, thickness, modulus, law, method):
+    check_law(law)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    Q, L, p, R, t, E = _inputs(load, length, pressure, radius, thickness, modulus)
+    if method == "fast" and _numba is not None:
+        il = _law_index(law)
+        return _numba.tip(Q, L, p, R, t, E, HORNER[il, q], _mode(il, q), 3 if q == H else 2)
+    lr = L / R
+    xi = (Q / p) * lr / (R * R)
+    if method == "fast":
+        f = (deflection_factor if q == H else slope_factor)(xi, law)
+    else:
+        f = solvers.universal(xi, law=law, method=method, quantity="h" if q == H else "g")
+    if q == H:
+        out = (Q / E) * lr**3 / (3.0 * np.pi * t) * f
+    else:
+        out = (Q / E) * lr**2 / (2.0 * np.pi * t * R) * f
+    return np.where(Q == 0.0, 0.0, out)
+
+
+def tip_deflection(
+    load, length, pressure, radius, thickness, modulus, *, law="comer", method="fast"
+) -> np.ndarray:
+    """Tip deflection y(0) of the inflated cantilever, in m, positive downward.
+
+    Parameters
+    ----------
+    load : array_like of float
+        Tip load Q in N. A negative load mirrors the positive one.
+    length : array_like of float
+        Beam length L in m (L > 0), root to tip.
+    pressure : array_like of float
+        Gauge inflation pressure p in Pa (p > 0).
+    radius : array_like of float
+        Tube radius R in m (R > 0).
+    thickness : array_like of float
+        Wall thickness t in m (t > 0).
+    modulus : array_like of float
+        Effective Young's modulus E in Pa (E > 0). All six inputs broadcast.
+    law : {"comer", "seed-eq8"}
+        Curvature law: eq. 1 of the seed (default) or eqs. 8–9 as printed.
+    method : {"fast", "quad", "ode", "poly5"}
+        ``"fast"``: tabulated universal function (default, about 1e-15).
+        ``"quad"``: adaptive quadrature reference. ``"ode"``: RK45 from root
+        to tip, the seed's ode45 route. ``"poly5"``: the seed's 5th-order
+        polynomial wrinkle angle. The last three loop in Python.
+
+    Returns
+    -------
+    numpy.ndarray of float64
+        y(0) in m. ``+inf`` at and beyond collapse (|Q| L >= pi p R^3).
+
+    Notes
+    -----
+    y(0) = Q L^3 / (3 pi E t R^3) h(Q L / (p R^3)); below wrinkling h = 1 and
+    this is the classical Q L^3 / (3 E I) with I = pi R^3 t.
+
+    Examples
+    --------
+    >>> y = tip_deflection(0.1, 0.357, 10.34e3, 0.0127, 50.8e-6, 227e6)
+    >>> round(float(y), 5)
+    0.02046
+    """
+    return _tip(H, load, length, pressure, radius, thickness, modulus, law, method)
+
+
+def tip_slope(
+    load, length, pressure, radius, thickness, modulus, *, law="comer", method="fast"
+) -> np.ndarray:
+    """Slope of the deflected beam at the tip, -dy/dx at x = 0 (dimensionless).
+
+    Positive when the tip points downward (x runs from the tip to the root, so
+    dy/dx itself is negative there). Arguments as in :func:`tip_deflection`.
+
+    Notes
+    -----
+    slope = Q L^2 / (2 pi E t R^3) g(Q L / (p R^3)). The seed's eq. 12 gives
+    the tip rotation as eta_2 p^2 R^3 / (Q E t), the same quantity.
+    """
+    return _tip(1, load, length, pressure, radius, thickness, modulus, law, method)
+
+
+def deflection_profile(
+    position, load, length, pressure, radius, thickness, modulus, *, law="comer"
+) -> np.ndarray:
+    """Deflection y(x) at distance ``position`` from the tip, in m, positive downward.
+
+    Parameters
+    ----------
+    position : array_like of float
+        Distance x from the tip in m, 0 <= x <= L. Broadcasts with the rest.
+    load, length, pressure, radius, thickness, modulus, law
+        As in :func:`tip_deflection`.
+
+    Returns
+    -------
+    numpy.ndarray of float64
+        y(x); 0 at the root, the tip deflection at x = 0, ``+inf`` everywhere
+        at and beyond collapse. Only the positions asked for are evaluated.
+    """
+    check_law(law)
+    x = finite("position", position, "m")
+    Q, L, p, R, t, E = _inputs(load, length, pressure, radius, thickness, modulus)
+    if np.any((x < 0) | (x > L)):
+        bad = np.broadcast_to(x, np.broadcast_shapes(x.shape, L.shape))
+        lb = np.broadcast_to(L, bad.shape)
+        i = np.flatnonzero((bad < 0) | (bad > lb))[0]
+        raise ValueError(
+            f"position must lie in [0, length] m, got {bad.flat[i]!r} for length {lb.flat[i]!r} m"
+        )
+    lr = L / R
+    xil = (Q / p) * lr / (R * R)
+    r = x / L
+    hl, gl = deflection_factor(xil, law), slope_factor(xil, law)
+    hx, gx = deflection_factor(r * xil, law), slope_factor(r * xil, law)
+    collapsed = np.abs(xil) >= COLLAPSE_XI
+    with np.errstate(invalid="ignore"):
+        shape = np.where(collapsed, 0.0, hl - r**3 * hx - 1.5 * r * (gl - r * r * gx))
+    y = (Q / E) * lr**3 / (3.0 * np.pi * t) * shape
+    return np.where(collapsed, np.copysign(np.inf, Q), np.where(Q == 0.0, 0.0, y))
+
+
+def max_tip_deflection(length, pressure, thickness, modulus, *, law="comer") -> np.ndarray:
+    """Tip deflection as the load approaches collapse, p L^2 h(pi^-) / (3 E t), in m.
+
+    ``length`` and ``pressure`` are the conditions at collapse, so this is the
+    seed's "theoretical maximum displacement" of a load sweep (at Q_max), a
+    length sweep (at L = L_max) or a pressure sweep (at p = p_min) alike.
+    Under eq. 1 (``"comer"``) it is +inf: a hinge forms at the root. Under
+    eqs. 8–9 as printed it is finite.
+    """
+    L = positive("length", length, "m")
+    p = positive("pressure", pressure, "Pa")
+    t = positive("thickness", thickness, "m")
+    E = positive("modulus", modulus, "Pa")
+    return as_float("h", deflection_factor_limit(law)) * p * L**2 / (3.0 * E * t)

@@ -1,0 +1,15 @@
+"""evertcal: Bayesian calibration of the inflated-beam model of everted tubes.
+
+Layers, each depending only on those before it: ``evertcal.forward`` (the
+physics, numpy + scipy only) <- ``evertcal.datasets`` <- ``evertcal.calib`` <-
+``evertcal.reports``, with the command line on top.
+"""
+
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("evertcal")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0+unknown"
+
+__all__ = ["__version__"]
