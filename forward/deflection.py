@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import solvers
+from . import universal as _universal_module
 from ._validate import as_float, check_law, finite, positive
 from .universal import (
     COLLAPSE_XI,
@@ -23,7 +24,6 @@ from .universal import (
     H,
     _law_index,
     _mode,
-    _numba,
     deflection_factor,
     deflection_factor_limit,
     slope_factor,
@@ -50,9 +50,10 @@ def _tip(q, load, length, pressure, radius, thickness, modulus, law, method):
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     Q, L, p, R, t, E = _inputs(load, length, pressure, radius, thickness, modulus)
-    if method == "fast" and _numba is not None:
+    kernels = _universal_module._numba  # None when numba is absent or disabled
+    if method == "fast" and kernels is not None:
         il = _law_index(law)
-        return _numba.tip(Q, L, p, R, t, E, HORNER[il, q], _mode(il, q), 3 if q == H else 2)
+        return kernels.tip(Q, L, p, R, t, E, HORNER[il, q], _mode(il, q), 3 if q == H else 2)
     lr = L / R
     xi = (Q / p) * lr / (R * R)
     if method == "fast":
