@@ -23,7 +23,12 @@ _LO = PI_LO
 _DEG = DEGREE
 _NP = NPIECES
 _FLAGS = {"contract", "nsz"}  # FMA contraction and signed zeros only: inf and nan are kept
-_opts = {"cache": True, "fastmath": _FLAGS, "error_model": "numpy", "nogil": True}
+# Numba keys its disk cache by source file but pickles this module's name into it. Cache only
+# under the installed name: an import of this file as ``forward._numba_kernels`` (from the
+# repository root, or by doctest collection) would otherwise write entries that make every
+# later ``evertcal.forward`` process fail with "No module named 'forward'".
+_CACHE = __name__ == "evertcal.forward._numba_kernels"
+_opts = {"cache": _CACHE, "fastmath": _FLAGS, "error_model": "numpy", "nogil": True}
 
 
 @numba.njit(inline="always", **_opts)

@@ -1,0 +1,257 @@
+"""Forward-model benchmark: error against run time of every solver, and the stability checks.
+
+Measured in one run, so every speed target is a ratio against a baseline timed
+in the same process (machine drift cancels):
+
+* ``fast`` against ``ode`` (the seed's ode45 route) per evaluation;
+* ``fast`` over 1e6 wrinkled configurations against ``np.exp`` over 1e6 values;
+* ``load_from_tip_deflection`` against ``tip_deflection`` over 1e6 configurations.
+
+Errors are relative to a 60-digit mpmath reference at a fixed sample of xi_L
+(``reports/data/forward_reference.json``, made by ``tools/make_reference.py``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from importlib import resources
+
+import numpy as np
+from evertcal.forward import solvers, universal
+
+from evertcal import forward
+
+__all__ = ["SEED", "TARGETS", "run", "seed_maxima", "stability_checks"]
+
+# The seed's conditions (Methods, "Parameter Variation"; Results) in SI units.
+SEED = {
+    "radius": 0.0127,  # "2.54 cm diameter"
+    "thickness": 50.8e-6,  # "2mil (0.05mm)" LDPE
+    "pressure": 10.34e3,  # "10.34 kPa"
+    "length": 0.357,  # figure captions; the load-sweep text says 0.368 m
+    "length_load_sweep_text": 0.368,
+    "load": 0.155,  # "0.155 N"
+    "modulus": 227e6,  # LDPE tensile modulus
+}
+# Reported "theoretical maximum displacement", m (Results, load/length/pressure sections).
+SEED_MAXIMA = {"load_sweep": 0.088, "length_sweep": 0.119, "pressure_sweep": 0.0747}
+
+TARGETS = {
+    "fast_vs_ode_speedup_min": 1e4,
+    "fast_vs_exp_ratio_max": 20.0,
+    "inverse_vs_forward_ratio_max": 10.0,
+}
+
+
+def _reference():
+    text = resources.files("evertcal.reports").joinpath("data/forward_reference.json").read_text()
+    rows = json.loads(text)["rows"]
+    xi = np.array([r["xi"] for r in rows])
+    ref = {
+        (law, q): np.array([float(r[f"{q}:{law}"]) for r in rows])
+        for law in forward.universal.LAWS
+        for q in ("h", "g")
+    }
+    return xi, ref
+
+
+def _best_time(fn, repeat: int = 5, number: int = 1) -> float:
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / number)
+    return best
+
+
+def _wrinkled_configs(n: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    R = np.full(n, SEED["radius"])
+    t = np.full(n, SEED["thickness"])
+    E = rng.uniform(50e6, 300e6, n)
+    p = rng.uniform(5e3, 28e3, n)
+    L = rng.uniform(0.2, 0.5, n)
+    Q = forward.collapse_load(L, p, R) * rng.uniform(0.5 + 1e-3, 1 - 1e-6, n)
+    return Q, L, p, R, t, E
+
+
+def accuracy_rows(quick: bool = False) -> list[dict]:
+    """Error against the reference and time per evaluation, per method and law."""
+    xi, ref = _reference()
+    rows = []
+    n_fast = 10**5 if quick else 10**6
+    Q, L, p, R, t, E = _wrinkled_configs(n_fast)
+    for law in forward.universal.LAWS:
+        for method in ("fast", "quad", "ode", "poly5"):
+            errs, failed = [], 0
+            for q in ("h", "g"):
+                if method == "fast":
+                    f = (universal.deflection_factor if q == "h" else universal.slope_factor)(
+                        xi, law
+                    )
+                else:
+                    sub = xi[::3] if quick else xi
+                    f = np.full(xi.shape, np.nan)
+                    for i, x in enumerate(xi):
+                        if x not in sub:
+                            continue
+                        try:
+                            f[i] = solvers.universal(x, law=law, method=method, quantity=q)
+                        except RuntimeError:
+                            failed += 1
+                ok = np.isfinite(f)
+                errs.append(np.abs(f[ok] / ref[law, q][ok] - 1.0))
+            err = np.concatenate(errs)
+            if method == "fast":
+                seconds = _best_time(
+                    lambda law=law: forward.tip_deflection(Q, L, p, R, t, E, law=law), repeat=5
+                ) / len(Q)
+            else:
+                pts = [1.7, 2.4, 3.0] if quick else [1.7, 2.1, 2.6, 3.0, 3.1]
+                seconds = _best_time(
+                    lambda law=law, m=method, pts=pts: solvers.universal(
+                        np.array(pts), law=law, method=m
+                    ),
+                    repeat=2,
+                ) / len(pts)
+            rows.append(
+                {
+                    "method": method,
+                    "law": law,
+                    "max_rel_error": float(err.max()),
+                    "median_rel_error": float(np.median(err)),
+                    "seconds_per_eval": float(seconds),
+                    "points": int(err.size),
+                    "failures": int(failed),
+                }
+            )
+    return rows
+
+
+def error_curve() -> dict:
+    """Relative error of ``fast`` against the reference across xi_L, with the conditioning bound."""
+    xi, ref = _reference()
+    out = {"xi": xi.tolist(), "condition_bound": (xi / (2 * (np.pi - xi)) * 2**-52).tolist()}
+    for law in forward.universal.LAWS:
+        h = universal.deflection_factor(xi, law)
+        out[law] = np.abs(h / ref[law, "h"] - 1.0).tolist()
+    return out
+
+
+def ratios(quick: bool = False) -> dict:
+    """The three speed ratios of the forward issue, measured in this run."""
+    n = 10**5 if quick else 10**6
+    Q, L, p, R, t, E = _wrinkled_configs(n, seed=1)
+    forward.tip_deflection(Q[:10], L[:10], p[:10], R[:10], t[:10], E[:10])  # compile, if any
+    y = forward.tip_deflection(Q, L, p, R, t, E)
+    forward.load_from_tip_deflection(y[:10], L[:10], p[:10], R[:10], t[:10], E[:10])
+    t_exp = _best_time(lambda: np.exp(L), repeat=7)
+    t_fast = _best_time(lambda: forward.tip_deflection(Q, L, p, R, t, E), repeat=7)
+    t_inv = _best_time(lambda: forward.load_from_tip_deflection(y, L, p, R, t, E), repeat=7)
+    pts = np.array([1.7, 2.4, 3.0])
+    t_ode = _best_time(lambda: solvers.universal(pts, method="ode"), repeat=1) / len(pts)
+    roundtrip = forward.load_from_tip_deflection(y, L, p, R, t, E)
+    return {
+        "n": n,
+        "exp_seconds": t_exp,
+        "fast_seconds": t_fast,
+        "inverse_seconds": t_inv,
+        "ode_seconds_per_eval": t_ode,
+        "fast_vs_exp_ratio": t_fast / t_exp,
+        "inverse_vs_forward_ratio": t_inv / t_fast,
+        "fast_vs_ode_speedup": t_ode / (t_fast / n),
+        "inverse_max_rel_roundtrip": float(np.max(np.abs(roundtrip / Q - 1.0))),
+        "numba": universal._numba is not None,
+    }
+
+
+def seed_maxima() -> list[dict]:
+    """The seed's "theoretical maximum displacement" against both printed laws."""
+    s = SEED
+    qmax_l = s["pressure"] * s["radius"] ** 3 * np.pi / s["load"]
+    pmin = forward.collapse_pressure(s["load"], s["length"], s["radius"])
+    cases = [
+        ("load_sweep", "Q_max, L = 0.357 m", s["length"], s["pressure"]),
+        ("load_sweep", "Q_max, L = 0.368 m (text)", s["length_load_sweep_text"], s["pressure"]),
+        ("length_sweep", "L_max", float(qmax_l), s["pressure"]),
+        ("pressure_sweep", "p_min", s["length"], float(pmin)),
+    ]
+    rows = []
+    for scene, where, length, pressure in cases:
+        row = {"scene": scene, "at": where, "seed_m": SEED_MAXIMA[scene]}
+        for law in forward.universal.LAWS:
+            y = float(
+                forward.max_tip_deflection(length, pressure, s["thickness"], s["modulus"], law=law)
+            )
+            row[law] = y
+            row[f"{law}_rel_diff"] = y / SEED_MAXIMA[scene] - 1.0
+        rows.append(row)
+    return rows
+
+
+def stability_checks() -> list[dict]:
+    """Stiff and extreme cases; each row says what was checked and whether it held."""
+    s = SEED
+    base = (s["load"], s["length"], s["pressure"], s["radius"], s["thickness"], s["modulus"])
+    names = ("load", "length", "pressure", "radius", "thickness", "modulus")
+    rows = []
+
+    def add(name, values, ok):
+        v = np.asarray(values, dtype=float)
+        rows.append({"check": name, "passed": bool(ok), "n": int(v.size)})
+
+    decades = np.logspace(-8, 8, 161)
+    for i, nm in enumerate(names):
+        args = list(base)
+        args[i] = base[i] * decades
+        y = forward.tip_deflection(*args)
+        below = forward.collapse_margin(args[0], args[1], args[2], args[3]) > 0
+        add(
+            f"{nm} over 16 decades: no NaN, finite below collapse",
+            y,
+            not np.isnan(y).any() and np.isfinite(y[below]).all(),
+        )
+    q = np.array([0.0, 5e-324, 1e-300, 1e-200, 1e-30])
+    y = forward.tip_deflection(q, *base[1:])
+    classical = q * base[1] ** 3 / (3 * np.pi * base[5] * base[4] * base[3] ** 3)
+    add("Q -> 0: equals the classical beam, 0 at Q = 0", y, np.allclose(y, classical, rtol=1e-13))
+    qmax = forward.collapse_load(base[1], base[2], base[3])
+    frac = 1 - np.logspace(-1, -13, 300)
+    y = forward.tip_deflection(qmax * frac, *base[1:])
+    add(
+        "Q/Q_max -> 1 - 1e-13: finite and strictly increasing",
+        y,
+        np.isfinite(y).all() and (np.diff(y) > 0).all(),
+    )
+    y = forward.tip_deflection(qmax * np.array([1.0, 1.0 + 1e-12, 2.0, 1e9]), *base[1:])
+    add("at and beyond collapse: +inf, never NaN", y, np.all(y == np.inf))
+    y32 = forward.tip_deflection(*(np.float32(b) for b in base))
+    add("float32 inputs: float64 output, no NaN", y32, y32.dtype == np.float64 and np.isfinite(y32))
+    for law in forward.universal.LAWS:
+        load = qmax * np.linspace(0, 1 - 1e-9, 2001)
+        y = forward.tip_deflection(load, *base[1:], law=law)
+        back = forward.load_from_tip_deflection(y, *base[1:], law=law)
+        err = np.abs(back[1:] / load[1:] - 1)
+        add(f"inverse round trip to 1e-10 ({law})", err, err.max() <= 1e-10)
+    return rows
+
+
+def run(quick: bool = False, progress=print) -> dict:
+    """Run every part of the forward benchmark and return a JSON-ready dict."""
+    progress("forward benchmark: accuracy and time per solver ...")
+    acc = accuracy_rows(quick)
+    progress("forward benchmark: speed ratios ...")
+    rat = ratios(quick)
+    progress("forward benchmark: seed maxima and stability checks ...")
+    return {
+        "accuracy": acc,
+        "ratios": rat,
+        "targets": TARGETS,
+        "error_curve": error_curve(),
+        "seed_maxima": seed_maxima(),
+        "stability": stability_checks(),
+        "quick": quick,
+    }
