@@ -92,6 +92,22 @@ def _tip_kernel(Q, L, p, R, t, E, sQ, sL, sp, sR, st, sE, coef, mode, power, out
         out[j] = 0.0 if q == 0.0 else y
 
 
+@numba.njit(parallel=True, **_opts)
+def _tip_kernel_contiguous(Q, L, p, R, t, E, coef, mode, power, out):
+    # the same as _tip_kernel with unit strides, which LLVM can vectorise
+    for j in numba.prange(out.shape[0]):
+        q = Q[j]
+        r = R[j]
+        lr = L[j] / r
+        xi = (q / p[j]) * lr / (r * r)
+        f = _eval(abs(xi), coef, mode, 1.0, math.inf)
+        if power == 3:
+            y = (q / E[j]) * (lr * lr * lr) / (3.0 * math.pi * t[j]) * f
+        else:
+            y = (q / E[j]) * (lr * lr) / (2.0 * math.pi * t[j] * r) * f
+        out[j] = 0.0 if q == 0.0 else y
+
+
 def flat_broadcast(*arrays: np.ndarray):
     """1-D views of broadcast inputs with a stride of 0 (scalar) or 1 (full), and the shape."""
     shape = np.broadcast_shapes(*(a.shape for a in arrays))
@@ -111,5 +127,8 @@ def tip(Q, L, p, R, t, E, coef: np.ndarray, mode: int, power: int) -> np.ndarray
     """Tip deflection (``power = 3``) or tip slope (``power = 2``) over broadcast SI inputs."""
     flats, strides, shape = flat_broadcast(Q, L, p, R, t, E)
     out = np.empty(math.prod(shape))
-    _tip_kernel(*flats, *strides, coef, mode, power, out)
+    if all(strides) or out.size == 1:
+        _tip_kernel_contiguous(*flats, coef, mode, power, out)
+    else:
+        _tip_kernel(*flats, *strides, coef, mode, power, out)
     return out.reshape(shape)

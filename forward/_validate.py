@@ -36,6 +36,9 @@ def _first_bad(arr: np.ndarray, bad: np.ndarray) -> float:
 def positive(name: str, value, unit: str) -> np.ndarray:
     """Check that every element of ``value`` is finite and > 0, in SI ``unit``."""
     arr = as_float(name, value)
+    # two reductions and no temporaries on the hot path; NaN propagates through min/max
+    if arr.size and arr.min() > 0 and arr.max() < np.inf:
+        return arr
     ok = np.isfinite(arr) & (arr > 0)
     if not ok.all():
         got = _first_bad(arr, ~ok)
@@ -47,6 +50,8 @@ def positive(name: str, value, unit: str) -> np.ndarray:
 def finite(name: str, value, unit: str) -> np.ndarray:
     """Check that every element of ``value`` is finite (any sign), in SI ``unit``."""
     arr = as_float(name, value)
+    if arr.size and np.isfinite(arr.min()) and np.isfinite(arr.max()):
+        return arr
     ok = np.isfinite(arr)
     if not ok.all():
         raise ValueError(
