@@ -89,6 +89,8 @@ def _tip_kernel(Q, L, p, R, t, E, sQ, sL, sp, sR, st, sE, coef, mode, power, out
             y = (q / E[j * sE]) * (lr * lr * lr) / (3.0 * math.pi * t[j * st]) * f
         else:
             y = (q / E[j * sE]) * (lr * lr) / (2.0 * math.pi * t[j * st] * r) * f
+        if abs(xi) >= PI_HI:  # collapse: +-inf, also when q / E underflows (0 * inf)
+            y = math.copysign(math.inf, q)
         out[j] = 0.0 if q == 0.0 else y
 
 
@@ -105,6 +107,8 @@ def _tip_kernel_contiguous(Q, L, p, R, t, E, coef, mode, power, out):
             y = (q / E[j]) * (lr * lr * lr) / (3.0 * math.pi * t[j]) * f
         else:
             y = (q / E[j]) * (lr * lr) / (2.0 * math.pi * t[j] * r) * f
+        if abs(xi) >= PI_HI:  # collapse: +-inf, also when q / E underflows (0 * inf)
+            y = math.copysign(math.inf, q)
         out[j] = 0.0 if q == 0.0 else y
 
 

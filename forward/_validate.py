@@ -20,13 +20,17 @@ _HINTS = {
 
 def as_float(name: str, value) -> np.ndarray:
     """Return ``value`` as a float64 array, or raise TypeError naming ``name``."""
+    # Look at the kind before converting: a float64 cast would turn None into NaN, parse
+    # strings, and drop imaginary parts with only a warning.
     try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be a real number or array of them, got {value!r}") from None
-    if np.iscomplexobj(value):
+        raw = np.asarray(value)
+    except (TypeError, ValueError):  # e.g. ragged sequences
+        raw = np.asarray(None)
+    if raw.dtype.kind == "c":
         raise TypeError(f"{name} must be real, got a complex value")
-    return arr
+    if raw.dtype.kind not in "biuf":
+        raise TypeError(f"{name} must be a real number or array of them, got {value!r}")
+    return raw.astype(np.float64, copy=False)
 
 
 def _first_bad(arr: np.ndarray, bad: np.ndarray) -> float:

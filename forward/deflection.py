@@ -54,16 +54,21 @@ def _tip(q, load, length, pressure, radius, thickness, modulus, law, method):
     if method == "fast" and kernels is not None:
         il = _law_index(law)
         return kernels.tip(Q, L, p, R, t, E, HORNER[il, q], _mode(il, q), 3 if q == H else 2)
-    lr = L / R
-    xi = (Q / p) * lr / (R * R)
+    # Overflow and 0 * inf (Q / E underflowing) only happen at or beyond collapse, or where
+    # the deflection exceeds the float range: the result is inf there, as in the kernel.
+    with np.errstate(over="ignore"):
+        lr = L / R
+        xi = (Q / p) * lr / (R * R)
     if method == "fast":
         f = (deflection_factor if q == H else slope_factor)(xi, law)
     else:
         f = solvers.universal(xi, law=law, method=method, quantity="h" if q == H else "g")
-    if q == H:
-        out = (Q / E) * lr**3 / (3.0 * np.pi * t) * f
-    else:
-        out = (Q / E) * lr**2 / (2.0 * np.pi * t * R) * f
+    with np.errstate(over="ignore", invalid="ignore"):
+        if q == H:
+            out = (Q / E) * lr**3 / (3.0 * np.pi * t) * f
+        else:
+            out = (Q / E) * lr**2 / (2.0 * np.pi * t * R) * f
+    out = np.where(np.abs(xi) >= COLLAPSE_XI, np.copysign(np.inf, Q), out)
     return np.where(Q == 0.0, 0.0, out)
 
 
@@ -155,7 +160,8 @@ def deflection_profile(
         lb = np.broadcast_to(L, bad.shape)
         i = np.flatnonzero((bad < 0) | (bad > lb))[0]
         raise ValueError(
-            f"position must lie in [0, length] m, got {bad.flat[i]!r} for length {lb.flat[i]!r} m"
+            f"position must lie in [0, length] m, got {float(bad.flat[i])!r} "
+            f"for length {float(lb.flat[i])!r} m"
         )
     lr = L / R
     xil = (Q / p) * lr / (R * R)

@@ -20,7 +20,7 @@ from functools import cache
 import numpy as np
 from numpy.polynomial import chebyshev
 
-from ._validate import check_law, positive
+from ._validate import as_float, check_law, positive
 from .universal import (
     NPIECES,
     PC,
@@ -120,7 +120,9 @@ def xi_from_deflection_factor(F, law: str = "comer") -> np.ndarray:
         v = _horner(collapse, w, w0, w1)
     xi = np.where(a < f_split, np.pi / 2 + u * u, (PI_HI - v * v) + PI_LO)
     xi = np.where(a <= np.pi / 2, a, xi)
-    xi = np.where(a * w0 >= 1.0, np.pi, xi)
+    with np.errstate(invalid="ignore"):  # inf * 0 under eq. 1, where w0 = 1 / F_max = 0
+        saturated = np.isinf(a) | (a * w0 >= 1.0)
+    xi = np.where(saturated, np.pi, xi)
     return np.copysign(xi, F)
 
 
@@ -159,7 +161,7 @@ def load_from_tip_deflection(
     0.15
     """
     check_law(law)
-    y = np.asarray(deflection, dtype=np.float64)
+    y = as_float("deflection", deflection)
     if np.isnan(y).any():
         raise ValueError("deflection must not be NaN (in m); the allowed range is [-inf, inf]")
     L = positive("length", length, "m")

@@ -55,7 +55,7 @@ def root_stress(load, length, pressure, radius, thickness) -> np.ndarray:
     p = positive("pressure", pressure, "Pa")
     R = positive("radius", radius, "m")
     t = positive("thickness", thickness, "m")
-    xi = Q * L / (p * R**3)
+    xi = (Q / p) * (L / R) / (R * R)  # formed as the deflection functions form it
     moment = Q * L / (t * R**2)
     phi = np.pi - wrinkle_angle(xi)
     with np.errstate(invalid="ignore"):

@@ -218,7 +218,8 @@ def _leibniz_derivative(xi, law: str, q: int, power: float) -> np.ndarray:
     pc = _universal(a, law, PC)
     wrinkled = (a > WRINKLE_XI) & (a < COLLAPSE_XI)
     d = np.zeros_like(a)
-    np.divide(power * (pc - f), a, out=d, where=wrinkled)
+    with np.errstate(invalid="ignore"):  # inf - inf at and beyond collapse, replaced below
+        np.divide(power * (pc - f), a, out=d, where=wrinkled)
     d = np.where(a >= COLLAPSE_XI, np.inf, d)
     return np.copysign(d, x)
 
