@@ -10,6 +10,7 @@ computes the same numbers; a test checks that they agree to rounding.
 from __future__ import annotations
 
 import math
+import types
 
 import numba
 import numpy as np
@@ -61,22 +62,38 @@ def _eval(a, coef, mode, below, beyond):
     return beyond if a >= PI_HI else r
 
 
-@numba.njit(parallel=True, **_opts)
-def _universal_kernel(xi, coef, mode, below, beyond, out):
+def _universal_kernel_py(xi, coef, mode, below, beyond, out):
     for j in numba.prange(xi.shape[0]):
         out[j] = _eval(abs(xi[j]), coef, mode, below, beyond)
+
+
+# Each loop compiles twice: threaded for large arrays, serial below PARALLEL_MIN elements,
+# where waking the thread pool costs more than the work (and stalls on a loaded machine).
+PARALLEL_MIN = 20_000
+
+
+def _serial(fn):
+    """A serial twin of a loop, under its own name so the two disk-cache entries differ."""
+    name = fn.__name__.removesuffix("_py") + "_serial"
+    twin = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+    twin.__qualname__ = name
+    return numba.njit(**_opts)(twin)
+
+
+_universal_kernel = numba.njit(parallel=True, **_opts)(_universal_kernel_py)
+_universal_kernel_serial = _serial(_universal_kernel_py)
 
 
 def universal(xi: np.ndarray, coef: np.ndarray, mode: int, below: float, beyond: float):
     """Evaluate one tabulated universal function at float64 ``xi`` (any shape)."""
     flat = np.ascontiguousarray(xi).reshape(-1)
     out = np.empty_like(flat)
-    _universal_kernel(flat, coef, mode, below, beyond, out)
+    kernel = _universal_kernel if flat.size >= PARALLEL_MIN else _universal_kernel_serial
+    kernel(flat, coef, mode, below, beyond, out)
     return out.reshape(xi.shape)
 
 
-@numba.njit(parallel=True, **_opts)
-def _tip_kernel(Q, L, p, R, t, E, sQ, sL, sp, sR, st, sE, coef, mode, power, out):
+def _tip_kernel_py(Q, L, p, R, t, E, sQ, sL, sp, sR, st, sE, coef, mode, power, out):
     # power 3: tip deflection Q L^3 / (3 pi E t R^3) h(xi_L)
     # power 2: tip slope Q L^2 / (2 pi E t R^3) g(xi_L)
     for j in numba.prange(out.shape[0]):
@@ -94,8 +111,7 @@ def _tip_kernel(Q, L, p, R, t, E, sQ, sL, sp, sR, st, sE, coef, mode, power, out
         out[j] = 0.0 if q == 0.0 else y
 
 
-@numba.njit(parallel=True, **_opts)
-def _tip_kernel_contiguous(Q, L, p, R, t, E, coef, mode, power, out):
+def _tip_kernel_contiguous_py(Q, L, p, R, t, E, coef, mode, power, out):
     # the same as _tip_kernel with unit strides, which LLVM can vectorise
     for j in numba.prange(out.shape[0]):
         q = Q[j]
@@ -110,6 +126,12 @@ def _tip_kernel_contiguous(Q, L, p, R, t, E, coef, mode, power, out):
         if abs(xi) >= PI_HI:  # collapse: +-inf, also when q / E underflows (0 * inf)
             y = math.copysign(math.inf, q)
         out[j] = 0.0 if q == 0.0 else y
+
+
+_tip_kernel = numba.njit(parallel=True, **_opts)(_tip_kernel_py)
+_tip_kernel_serial = _serial(_tip_kernel_py)
+_tip_kernel_contiguous = numba.njit(parallel=True, **_opts)(_tip_kernel_contiguous_py)
+_tip_kernel_contiguous_serial = _serial(_tip_kernel_contiguous_py)
 
 
 def flat_broadcast(*arrays: np.ndarray):
@@ -131,8 +153,11 @@ def tip(Q, L, p, R, t, E, coef: np.ndarray, mode: int, power: int) -> np.ndarray
     """Tip deflection (``power = 3``) or tip slope (``power = 2``) over broadcast SI inputs."""
     flats, strides, shape = flat_broadcast(Q, L, p, R, t, E)
     out = np.empty(math.prod(shape))
+    big = out.size >= PARALLEL_MIN
     if all(strides) or out.size == 1:
-        _tip_kernel_contiguous(*flats, coef, mode, power, out)
+        kernel = _tip_kernel_contiguous if big else _tip_kernel_contiguous_serial
+        kernel(*flats, coef, mode, power, out)
     else:
-        _tip_kernel(*flats, *strides, coef, mode, power, out)
+        kernel = _tip_kernel if big else _tip_kernel_serial
+        kernel(*flats, *strides, coef, mode, power, out)
     return out.reshape(shape)
