@@ -136,6 +136,98 @@ def _print_forward_bench(results: dict) -> None:
     print(f"\nstability checks: {passed} passed, {len(failed)} failed")
 
 
+_HUMAN = {"Pa": (1e-6, "MPa"), "m": (1e3, "mm"), "1": (1.0, "")}
+
+
+def _print_summary(params: dict, diag: dict, excluded: dict) -> None:
+    print(
+        f"{'parameter':42} {'mean':>10} {'sd':>9} {'5%':>10} {'95%':>10} {'unit':>4} "
+        f"{'R-hat':>6} {'ESS':>6}"
+    )
+    for name, v in params.items():
+        k, unit = _HUMAN.get(v["unit"], (1.0, v["unit"]))
+        print(
+            f"{name:42} {v['mean'] * k:10.4g} {v['sd'] * k:9.3g} {v['q05'] * k:10.4g} "
+            f"{v['q95'] * k:10.4g} {unit:>4} {v['r_hat']:6.3f} {v['ess_bulk']:6.0f}"
+        )
+    print(
+        f"\nmax R-hat {diag['max_r_hat']:.3f}, min bulk ESS {diag['min_ess_bulk']:.0f}, "
+        f"{diag['divergences']} divergences"
+    )
+    for reason, n in excluded.items():
+        print(f"left out: {n} rows, {reason}")
+
+
+def _cmd_calibrate(args) -> int:
+    from evertcal.calib import fit
+    from evertcal.calib.model import Settings
+    from evertcal.datasets import load
+
+    ds = load(args.data, materials=args.materials)
+    settings = Settings(collapse_law=args.collapse_law, law=args.law)
+    if not args.json:
+        print(
+            f"calibrating {ds.sizes['obs']} rows of {args.data} "
+            f"(collapse law: {args.collapse_law}, {args.chains} chains x {args.draws} draws, "
+            f"{args.sampler})",
+            file=sys.stderr,
+        )
+    tree = fit.calibrate(
+        ds,
+        settings,
+        draws=args.draws,
+        tune=args.tune,
+        chains=args.chains,
+        seed=args.seed,
+        sampler=args.sampler,
+        progress=not args.json,
+    )
+    out = fit.save_run(tree, args.out)
+    params = fit.summary(tree)
+    diag = fit.diagnostics(tree)
+    excluded = json.loads(tree.attrs["excluded_rows"])
+    if args.json:
+        doc = {
+            "parameters": {
+                k: {f: v[f] for f in ("mean", "sd", "q05", "q95", "unit")}
+                for k, v in params.items()
+            },
+            "diagnostics": diag,
+            "excluded_rows": int(sum(excluded.values())),
+            "output": str(out),
+        }
+        print(json.dumps(doc, indent=1))
+    else:
+        _print_summary(params, diag, excluded)
+        print(f"\nrun written to {out}")
+    for w in fit.diagnostic_warnings(diag):
+        print(f"WARNING: {w}", file=sys.stderr)
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from evertcal.calib import fit
+
+    trees = [fit.load_run(p) for p in args.runs]
+    laws = [fit.run_settings(t).collapse_law for t in trees]
+    names = laws if len(set(laws)) == len(laws) else [str(Path(p)) for p in args.runs]
+    result = fit.compare(dict(zip(names, trees, strict=True)))
+    if args.json:
+        print(json.dumps(result, indent=1))
+        return 0
+    print("PSIS-LOO on the collapse observations (higher elpd is better)")
+    head = ("elpd_loo", "p_loo", "elpd_diff", "dse", "weight", "max k")
+    print(f"{'run':28} " + " ".join(f"{h:>9}" for h in head))
+    for name in result["ranking"]:
+        cols = ("elpd_loo", "p_loo", "elpd_diff", "dse", "weight", "pareto_k_max")
+        print(f"{name:28} " + " ".join(f"{result[c][name]:9.3g}" for c in cols))
+    best, other = result["ranking"][0], result["ranking"][1]
+    diff, dse = result["elpd_diff"][other], result["dse"][other]
+    verdict = "clearly" if diff > 2 * dse else "not clearly (difference within 2 standard errors)"
+    print(f"\n{best} is {verdict} preferred over {other}.")
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from evertcal.reports import bench_forward, forward_report
 
@@ -169,6 +261,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a quick look")
     p.add_argument("--json", action="store_true", help="print the accuracy rows as JSON")
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("calibrate", help="Bayesian calibration of a measurement table")
+    p.add_argument("data", help="measurement CSV (tidy, unit-suffixed columns)")
+    p.add_argument("--materials", help="materials CSV with tensile_modulus_<unit>")
+    p.add_argument("--collapse-law", choices=("load", "displacement"), default="load")
+    p.add_argument("--law", choices=("comer", "seed-eq8"), default="comer")
+    p.add_argument("--out", required=True, help="run file to write (netCDF)")
+    p.add_argument("--draws", type=int, default=1000)
+    p.add_argument("--tune", type=int, default=1000)
+    p.add_argument("--chains", type=int, default=4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--sampler", choices=("nutpie", "pymc"), default="nutpie")
+    p.add_argument("--json", action="store_true", help="print JSON in SI units")
+    p.set_defaults(func=_cmd_calibrate)
+
+    p = sub.add_parser("compare", help="LOO comparison of collapse laws between runs")
+    p.add_argument("runs", nargs="+", help="two or more run files")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("demo", help="the main job on the bundled defaults, with its report")
     p.add_argument("--out", default="out/report", help="report directory (default out/report)")

@@ -1,0 +1,273 @@
+"""Measurements of the Op layer inside PyMC: compile time, logp+grad time, sampling time.
+
+Not a test. ``measure()`` returns a dict; ``python -m evertcal.calib._bench_ops``
+prints it as JSON. The benchmark command can reuse :func:`measure`, and the
+tests reuse :func:`synthetic_tip_data` and :func:`tip_model`.
+
+The model is the 3-parameter tip-deflection model at the seed's load-sweep
+conditions (LDPE: R = 12.7 mm, t = 50.8 um, p = 10.34 kPa, L = 0.357 m,
+E = 227 MPa), loads up to 0.95 Q_max, 2 mm Gaussian noise:
+
+    y = Q L^3 / (3 pi E t R^3) * h(xi_L / k) + noise,    xi_L = Q L / (p R^3),
+
+with ``k`` a collapse-factor-like scale (truth 1). Every load held, so
+k > max(xi_L) / pi is known: ``k`` is given a normal prior truncated there,
+which keeps the sampler out of the region beyond collapse where h = inf.
+
+"Cold" compile times run in a fresh process with an empty PyTensor compile
+directory (``PYTENSOR_FLAGS=base_compiledir=<new dir>``), "warm" ones in a
+second fresh process that reuses it (PyTensor's on-disk numba cache), so
+both include no in-process caching.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+__all__ = ["SEED_CONDITIONS", "measure", "synthetic_tip_data", "tip_model"]
+
+SEED_CONDITIONS = {
+    "radius": 0.0127,  # m
+    "thickness": 50.8e-6,  # m
+    "pressure": 10340.0,  # Pa
+    "length": 0.357,  # m
+    "modulus": 227e6,  # Pa (LDPE, mean tensile)
+}
+
+
+def synthetic_tip_data(
+    n: int = 100,
+    *,
+    max_fraction: float = 0.95,
+    noise: float = 2e-3,
+    collapse_factor: float = 1.0,
+    law: str = "comer",
+    seed: int = 0,
+) -> dict:
+    """Tip deflections at the seed's conditions, loads uniform up to ``max_fraction`` Q_max.
+
+    Returns a dict of float64 arrays / floats in SI units: ``load``,
+    ``tip_deflection`` and the conditions of :data:`SEED_CONDITIONS`, plus
+    the truth (``modulus``, ``collapse_factor``, ``noise``).
+    """
+    from .. import forward
+
+    c = SEED_CONDITIONS
+    rng = np.random.default_rng(seed)
+    q_max = np.pi * c["pressure"] * c["radius"] ** 3 / c["length"]
+    load = np.sort(rng.uniform(0.02, max_fraction, n)) * q_max
+    xi = load * c["length"] / (c["pressure"] * c["radius"] ** 3)
+    base = load * c["length"] ** 3 / (3 * np.pi * c["modulus"] * c["thickness"] * c["radius"] ** 3)
+    y = base * forward.deflection_factor(xi / collapse_factor, law) + rng.normal(0.0, noise, n)
+    return {
+        **c,
+        "load": load,
+        "tip_deflection": y,
+        "collapse_factor": collapse_factor,
+        "noise": noise,
+        "law": law,
+    }
+
+
+def tip_model(data: dict, law: str = "comer"):
+    """The 3-parameter PyMC model (modulus, sigma, collapse_factor) of ``data``."""
+    import pymc as pm
+
+    from .ops import deflection_factor
+
+    load = np.asarray(data["load"], dtype=np.float64)
+    r, t, p, length = data["radius"], data["thickness"], data["pressure"], data["length"]
+    xi = load * length / (p * r**3)
+    base = load * length**3 / (3 * np.pi * t * r**3)  # y * E / h
+    k_min = float(xi.max() / np.pi)  # every load held: k > max(xi) / pi
+    with pm.Model() as model:
+        modulus = pm.LogNormal("modulus", mu=np.log(200e6), sigma=0.5)
+        sigma = pm.Exponential("sigma", scale=0.005)
+        k = pm.TruncatedNormal("collapse_factor", mu=1.0, sigma=0.15, lower=k_min)
+        mu = base / modulus * deflection_factor(xi / k, law)
+        pm.Normal("tip_deflection", mu=mu, sigma=sigma, observed=data["tip_deflection"])
+    return model
+
+
+# --------------------------------------------------------------------------- measurement
+
+
+def _time_logp_dlogp(model, reps: int = 20000) -> dict:
+    ip = model.initial_point()
+    t0 = time.perf_counter()
+    logp = model.compile_logp()
+    dlogp = model.compile_dlogp()
+    logp(ip)
+    dlogp(ip)
+    compile_s = time.perf_counter() - t0
+    for f in (logp, dlogp):
+        f(ip)
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        logp(ip)
+        dlogp(ip)
+    both_us = (time.perf_counter() - t0) / reps * 1e6
+    # the function the samplers use: value and gradient from one compiled graph
+    f = model.logp_dlogp_function(ravel_inputs=True)
+    x = np.concatenate([np.ravel(ip[v.name]) for v in f._grad_vars])
+    f(x)
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        f(x)
+    fused_us = (time.perf_counter() - t0) / reps * 1e6
+    return {
+        "compile_logp_and_dlogp_s": compile_s,
+        "logp_plus_dlogp_us": both_us,
+        "logp_dlogp_function_us": fused_us,
+    }
+
+
+def _sample_pymc(model, draws: int, tune: int, chains: int, seed: int) -> dict:
+    import pymc as pm
+
+    t0 = time.perf_counter()
+    idata = pm.sample(
+        draws=draws,
+        tune=tune,
+        chains=chains,
+        cores=1,
+        nuts_sampler="pymc",
+        random_seed=seed,
+        progressbar=False,
+        compute_convergence_checks=False,
+        model=model,
+    )
+    wall = time.perf_counter() - t0
+    sampling = float(idata["posterior"].attrs["sampling_time"])
+    return {
+        "wall_s": wall,
+        "sampling_s": sampling,
+        "setup_and_compile_s": wall - sampling,
+        "divergences": int(idata["sample_stats"]["diverging"].sum()),
+        "modulus_mean": float(idata["posterior"]["modulus"].mean()),
+    }
+
+
+def _sample_nutpie(model, draws: int, tune: int, chains: int, seed: int, cores: int) -> dict:
+    import nutpie
+
+    t0 = time.perf_counter()
+    compiled = nutpie.compile_pymc_model(model)
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    idata = nutpie.sample(
+        compiled,
+        draws=draws,
+        tune=tune,
+        chains=chains,
+        cores=cores,
+        seed=seed,
+        progress_bar=False,
+    )
+    sampling = time.perf_counter() - t0
+    return {
+        "compile_s": compile_s,
+        "sampling_s": sampling,
+        "cores": cores,
+        "divergences": int(idata["sample_stats"]["diverging"].sum()),
+        "modulus_mean": float(idata["posterior"]["modulus"].mean()),
+    }
+
+
+def _task_logp(model) -> dict:
+    return _time_logp_dlogp(model)
+
+
+def _task_pymc(model, draws: int, tune: int, chains: int, seed: int) -> dict:
+    return _sample_pymc(model, draws, tune, chains, seed)
+
+
+def _task_nutpie(model, draws: int, tune: int, chains: int, seed: int) -> dict:
+    out = _sample_nutpie(model, draws, tune, chains, seed, cores=chains)
+    out["sampling_s_1core"] = _sample_nutpie(model, draws, tune, chains, seed, cores=1)[
+        "sampling_s"
+    ]
+    return out
+
+
+_TASKS = {"logp": _task_logp, "pymc": _task_pymc, "nutpie": _task_nutpie}
+
+
+def _child(task: str, n: int, draws: int, tune: int, chains: int, seed: int) -> dict:
+    """One fresh-process measurement (run by :func:`measure` in a subprocess).
+
+    The task runs twice on two separately built (equal) models: ``first`` pays
+    the compilation (cold or warm, by the compile directory), ``again`` shows
+    what an in-process rebuild costs.
+    """
+    t0 = time.perf_counter()
+    import pymc  # noqa: F401
+
+    from . import ops  # noqa: F401
+
+    import_s = time.perf_counter() - t0
+    data = synthetic_tip_data(n, seed=seed)
+    kw = {} if task == "logp" else {"draws": draws, "tune": tune, "chains": chains, "seed": seed}
+    first = _TASKS[task](tip_model(data), **kw)
+    again = _TASKS[task](tip_model(data), **kw)
+    return {"import_s": import_s, "first": first, "again": again}
+
+
+def _run_child(compiledir: str, task: str, **kw) -> dict:
+    env = dict(os.environ)
+    flags = [f for f in env.get("PYTENSOR_FLAGS", "").split(",") if f]
+    env["PYTENSOR_FLAGS"] = ",".join([*flags, f"base_compiledir={compiledir}"])
+    code = (
+        "import json; from evertcal.calib._bench_ops import _child; "
+        f"print('@@' + json.dumps(_child({task!r}, **{kw!r})))"
+    )
+    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"benchmark child {task!r} failed:\n{res.stderr[-4000:]}")
+    line = next(s for s in res.stdout.splitlines() if s.startswith("@@"))
+    return json.loads(line[2:])
+
+
+def measure(
+    n: int = 100, draws: int = 1000, tune: int = 1000, chains: int = 2, seed: int = 1
+) -> dict:
+    """Cold and warm compile, logp+grad and sampling times for PyMC NUTS and nutpie.
+
+    Each task (``logp``: ``model.compile_logp`` / ``compile_dlogp`` and their
+    evaluation time; ``pymc``: ``pm.sample(nuts_sampler="pymc", cores=1)``;
+    ``nutpie``: ``nutpie.compile_pymc_model`` + ``nutpie.sample``) runs in a
+    fresh process with an empty PyTensor compile directory (``cold``), then in
+    another fresh process reusing it (``warm``). Times are in s, evaluation
+    times in µs. Returns ``{"settings": ..., TASK: {"cold": ..., "warm": ...}}``.
+    """
+    import nutpie
+    import pymc
+    import pytensor
+
+    kw = {"n": n, "draws": draws, "tune": tune, "chains": chains, "seed": seed}
+    out: dict = {
+        "settings": {
+            **kw,
+            "pymc": pymc.__version__,
+            "pytensor": pytensor.__version__,
+            "nutpie": nutpie.__version__,
+            "cpus": os.cpu_count(),
+        }
+    }
+    for task in _TASKS:
+        with tempfile.TemporaryDirectory(prefix="evertcal-bench-") as d:
+            cold = _run_child(d, task, **kw)
+            warm = _run_child(d, task, **kw)
+        out[task] = {"cold": cold, "warm": warm}
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(measure(), indent=2))

@@ -1,0 +1,312 @@
+"""Run a calibration, save it atomically, load it back, summarise and compare runs.
+
+A run is an ArviZ ``xarray.DataTree`` with the groups ``posterior``,
+``posterior_predictive``, ``log_likelihood`` (the Normal terms and the
+``collapse`` brackets, one value per sweep), ``observed_data``,
+``sample_stats`` and ``evertcal_data`` (the calibration data itself, for
+reports and predictions). Its attributes hold the evertcal version, the model
+settings, the data file's name and SHA-256, the sampler settings, the rows left
+out with their reasons, and a UTC timestamp; :func:`load_run` checks them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import warnings
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from .model import ModelData, Settings, build_model, prepare
+
+__all__ = [
+    "KEY_PARAMETERS",
+    "RunError",
+    "calibrate",
+    "compare",
+    "diagnostics",
+    "load_run",
+    "save_run",
+    "summary",
+]
+
+SCHEMA = "evertcal.run/1"
+SAMPLERS = ("nutpie", "pymc")
+KEY_PARAMETERS = (
+    "modulus",
+    "modulus_ratio",
+    "collapse_factor",
+    "displacement_threshold",
+    "collapse_scatter",
+    "threshold_scatter",
+    "specimen_modulus_scatter",
+    "sigma",
+    "sigma_marker",
+)
+UNITS = {
+    "modulus": "Pa",
+    "displacement_threshold": "m",
+    "sigma": "m",
+    "sigma_marker": "m",
+}
+THRESHOLDS = {"r_hat": 1.01, "ess_bulk": 400}
+
+
+class RunError(ValueError):
+    """A saved run is unreadable, from another version, or does not match its data."""
+
+
+def _version() -> str:
+    from evertcal import __version__
+
+    return __version__
+
+
+def calibrate(
+    ds: xr.Dataset,
+    settings: Settings | None = None,
+    *,
+    draws: int = 1000,
+    tune: int = 1000,
+    chains: int = 4,
+    seed: int = 0,
+    sampler: str = "nutpie",
+    progress: bool = True,
+) -> xr.DataTree:
+    """Fit the model to a loaded dataset and return the run as a DataTree.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        From :func:`evertcal.datasets.load`.
+    settings : Settings, optional
+        Collapse law and curvature law; defaults to ``Settings()``.
+    draws, tune, chains : int
+        NUTS draws and warm-up steps per chain, and the number of chains.
+    seed : int
+        Random seed; the same seed and data give the same run.
+    sampler : {"nutpie", "pymc"}
+        nutpie (compiled, multi-threaded) or PyMC's own NUTS (one process).
+    progress : bool
+        Show the sampler's progress bar.
+    """
+    import pymc as pm
+
+    settings = settings or Settings()
+    for name, value, low in (("draws", draws, 1), ("tune", tune, 0), ("chains", chains, 1)):
+        if not isinstance(value, int | np.integer) or value < low:
+            raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    if sampler not in SAMPLERS:
+        raise ValueError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
+    data = prepare(ds)
+    model = build_model(data, settings)
+    kwargs = {"cores": 1} if sampler == "pymc" else {}
+    with warnings.catch_warnings():
+        # PyMC's first warm-up trajectories can overflow numpy in its kinetic energy
+        # (a divergent step, counted as such); that is not an error of the run
+        warnings.filterwarnings("ignore", "overflow encountered", RuntimeWarning)
+        # the posterior draws already carry the Potentials; replicating the observed
+        # terms from them is what a posterior predictive check is
+        warnings.filterwarnings("ignore", "The effect of Potentials", UserWarning)
+        tree = pm.sample(
+            model=model,
+            draws=draws,
+            tune=tune,
+            chains=chains,
+            random_seed=seed,
+            nuts_sampler=sampler,
+            progressbar=progress,
+            **kwargs,
+        )
+        observed = [rv.name for rv in model.observed_RVs]
+        pm.compute_log_likelihood(tree, model=model, var_names=observed, progressbar=False)
+        pm.sample_posterior_predictive(
+            tree,
+            model=model,
+            var_names=observed,
+            extend_inferencedata=True,
+            random_seed=seed,
+            progressbar=False,
+        )
+    _move_collapse_loglik(tree, data)
+    tree["evertcal_data"] = xr.DataTree(_plain(ds))
+    tree.attrs.update(
+        {
+            "schema": SCHEMA,
+            "evertcal_version": _version(),
+            "settings": json.dumps(settings.to_dict()),
+            "data_source": str(ds.attrs.get("source", "")),
+            "data_sha256": str(ds.attrs.get("sha256", "")),
+            "sampler": json.dumps(
+                {"sampler": sampler, "draws": draws, "tune": tune, "chains": chains, "seed": seed}
+            ),
+            "excluded_rows": json.dumps(data.excluded),
+            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        }
+    )
+    return tree
+
+
+def _plain(ds: xr.Dataset) -> xr.Dataset:
+    out = ds.copy()
+    for name in list(out.coords) + list(out.data_vars):
+        if out[name].dtype.kind in "OU":
+            out[name] = out[name].astype(str)
+    return out
+
+
+def _move_collapse_loglik(tree: xr.DataTree, data: ModelData) -> None:
+    """Put the per-sweep collapse log-likelihood beside the other terms."""
+    post = tree["posterior"].to_dataset()
+    if "collapse_loglik" not in post:
+        return
+    ll = tree["log_likelihood"].to_dataset() if "log_likelihood" in tree else xr.Dataset()
+    ll["collapse"] = post["collapse_loglik"]
+    tree["log_likelihood"] = xr.DataTree(ll)
+    tree["posterior"] = xr.DataTree(post.drop_vars("collapse_loglik"))
+
+
+def _netcdf_safe(tree: xr.DataTree) -> xr.DataTree:
+    out = tree.copy()
+    for node in out.subtree:
+        ds = node.to_dataset()
+        drop = [v for v in ds.data_vars if ds[v].dtype.kind == "O"]
+        if drop:
+            node.dataset = ds.drop_vars(drop)
+    return out
+
+
+def save_run(tree: xr.DataTree, path) -> Path:
+    """Write the run to ``path`` (netCDF-4) atomically: a failure leaves any old file intact."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        _netcdf_safe(tree).to_netcdf(tmp, engine="h5netcdf")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_run(path, data: xr.Dataset | None = None) -> xr.DataTree:
+    """Read a saved run and check its schema, and its data hash if ``data`` is given."""
+    path = Path(path)
+    if not path.exists():
+        raise RunError(f"{path}: no such run file")
+    try:
+        tree = xr.open_datatree(path, engine="h5netcdf").load()
+    except (OSError, ValueError) as err:
+        raise RunError(f"{path}: not a readable run file ({err})") from None
+    if tree.attrs.get("schema") != SCHEMA:
+        raise RunError(
+            f"{path}: schema {tree.attrs.get('schema')!r}, expected {SCHEMA!r} "
+            "(written by another evertcal version?)"
+        )
+    for key in ("settings", "evertcal_version", "created_utc"):
+        if key not in tree.attrs:
+            raise RunError(f"{path}: attribute {key!r} is missing")
+    if data is not None and data.attrs.get("sha256") != tree.attrs.get("data_sha256"):
+        raise RunError(
+            f"{path}: fitted to data with SHA-256 {tree.attrs.get('data_sha256')!r}, "
+            f"not {data.attrs.get('sha256')!r} ({data.attrs.get('source', 'the given data')})"
+        )
+    return tree
+
+
+def run_settings(tree: xr.DataTree) -> Settings:
+    """The model settings a run was made with."""
+    return Settings(**json.loads(tree.attrs["settings"]))
+
+
+def diagnostics(tree: xr.DataTree) -> dict:
+    """Max R-hat and min bulk ESS over the key parameters, and the number of divergences."""
+    import arviz as az
+
+    names = [v for v in KEY_PARAMETERS if v in tree["posterior"]]
+    rhat = az.rhat(tree, var_names=names)
+    ess = az.ess(tree, var_names=names, method="bulk")
+    rh = max(float(np.nanmax(rhat[v].values)) for v in names)
+    es = min(float(np.nanmin(ess[v].values)) for v in names)
+    div = int(tree["sample_stats"]["diverging"].values.sum())
+    return {"max_r_hat": rh, "min_ess_bulk": es, "divergences": div}
+
+
+def diagnostic_warnings(diag: dict) -> list[str]:
+    """Plain-language warnings for failed diagnostics (empty when all pass)."""
+    out = []
+    if diag["max_r_hat"] > THRESHOLDS["r_hat"]:
+        out.append(
+            f"R-hat {diag['max_r_hat']:.3f} > {THRESHOLDS['r_hat']}: chains disagree; "
+            "run longer (--draws, --tune) before trusting the numbers"
+        )
+    if diag["min_ess_bulk"] < THRESHOLDS["ess_bulk"]:
+        out.append(
+            f"bulk ESS {diag['min_ess_bulk']:.0f} < {THRESHOLDS['ess_bulk']}: intervals are noisy"
+        )
+    if diag["divergences"]:
+        out.append(
+            f"{diag['divergences']} divergent transitions: the posterior may be biased there"
+        )
+    return out
+
+
+def summary(tree: xr.DataTree) -> dict[str, dict]:
+    """Mean, sd and 90 % equal-tailed interval of each key parameter, in SI units."""
+    import arviz as az
+
+    names = [v for v in KEY_PARAMETERS if v in tree["posterior"]]
+    table = az.summary(tree, var_names=names, ci_prob=0.9, ci_kind="eti", round_to="none")
+    out = {}
+    for label, row in table.iterrows():
+        name = str(label).replace(" ", "")
+        base = name.split("[")[0]
+        out[name] = {
+            "mean": float(row["mean"]),
+            "sd": float(row["sd"]),
+            "q05": float(row["eti90_lb"]),
+            "q95": float(row["eti90_ub"]),
+            "unit": UNITS.get(base, "1"),
+            "r_hat": float(row["r_hat"]),
+            "ess_bulk": float(row["ess_bulk"]),
+        }
+    return out
+
+
+def compare(runs: dict[str, xr.DataTree]) -> dict:
+    """PSIS-LOO comparison of runs on their collapse observations.
+
+    Returns ``{"ranking": [...], "elpd_diff": {...}, "dse": {...}, "weight": {...},
+    "elpd_loo": {...}, "p_loo": {...}, "pareto_k_max": {...}}``, best run first.
+    """
+    import arviz as az
+
+    if len(runs) < 2:
+        raise ValueError(f"compare needs at least two runs, got {len(runs)}")
+    n = {
+        k: tree["log_likelihood"]["collapse"].sizes.get("collapse_obs") for k, tree in runs.items()
+    }
+    if len(set(n.values())) != 1:
+        raise ValueError(f"the runs have different numbers of collapse observations: {n}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # Pareto-k warnings are reported in the table
+        table = az.compare(runs, var_name="collapse")
+        khat = {
+            k: float(np.max(az.loo(tree, var_name="collapse", pointwise=True).pareto_k))
+            for k, tree in runs.items()
+        }
+    return {
+        "ranking": [str(i) for i in table.index],
+        "elpd_loo": {str(i): float(table.loc[i, "elpd"]) for i in table.index},
+        "p_loo": {str(i): float(table.loc[i, "p"]) for i in table.index},
+        "elpd_diff": {str(i): float(table.loc[i, "elpd_diff"]) for i in table.index},
+        "dse": {str(i): float(table.loc[i, "dse"]) for i in table.index},
+        "weight": {str(i): float(table.loc[i, "weight"]) for i in table.index},
+        "pareto_k_max": khat,
+    }

@@ -1,0 +1,441 @@
+"""The calibration model, assembled from the data: only the terms a dataset can inform.
+
+Terms, each built only when its observables are present:
+
+``tip``
+    Tip deflections of the sweep scenes (load, length, pressure): Normal
+    around y = Q L^3 / (3 pi E_s t R^3) h(xi_L / s_s) with noise ``sigma[material]``.
+``marker``
+    Marker deflections of the profile scene (known load) and of the obstacle
+    scene (unknown load: one latent root variable per imposed displacement,
+    tied to the imposed tip displacement), Normal with noise ``sigma_marker``.
+``collapse``
+    One censored observation per sweep (load, length, pressure and profile
+    scenes): the critical condition lies between the last step that held and
+    the first that collapsed. Under ``collapse_law="load"`` the critical root
+    moment of specimen s is ``collapse_factor_s * pi p R^3``; under
+    ``"displacement"`` the tube collapses when its tip deflection reaches a
+    threshold drawn around ``displacement_threshold[material, construction]``.
+    The two laws share everything else, and their ``collapse`` log-likelihood
+    (one value per sweep: the probability of the observed bracket under the
+    population law) is what PSIS-LOO compares.
+
+Specimens
+---------
+Each specimen has its own modulus, E_s = modulus[material] exp(sigma_E z_s),
+and its own collapse factor, log f_s = log collapse_factor[m, c] +
+collapse_scatter z'_s.
+
+Deflection beyond the theoretical collapse
+------------------------------------------
+Straight tubes in the seed held loads up to about 107 % of Q_max, where eq. 1
+has no finite deflection. The deflection law is therefore scaled by the
+specimen's collapse factor when it exceeds 1: xi_eff = xi_L / s_s with
+s_s = smoothmax(1, f_s) (a tube stronger than the theory wrinkles later, and its
+hinge forms where it collapses), while a tube that collapses early (f_s < 1,
+eversion creases) deflects as the plain law until it does. Such rows are thus
+modelled, never dropped.
+
+What is left out
+----------------
+Rows that inform no term are counted with their reason in
+``ModelData.excluded``: collapsed rows (the tube is on the floor; they enter
+only through the collapse term), obstacle steps where the tube buckled (their
+markers lie on the straight root-to-tip line, which no parameter changes), and
+the obstacle collapse brackets (their load is unknown, so the two collapse laws
+would not see the same observations; LOO compares them on the rest).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import xarray as xr
+from evertcal.datasets.intervals import collapse_intervals
+
+from .likelihood import interval_logp
+from .priors import PRIORS
+
+__all__ = ["COLLAPSE_LAWS", "ModelData", "Settings", "build_model", "prepare"]
+
+COLLAPSE_LAWS = ("load", "displacement")
+SWEEP_SCENES = ("load_sweep", "length_sweep", "pressure_sweep")
+COLLAPSE_SCENES = (*SWEEP_SCENES, "profile")
+SMOOTH = 0.005  # width of smoothmax(1, f): s = 1 + SMOOTH softplus((f - 1) / SMOOTH)
+XI_CAP = np.pi * (1.0 - 1e-9)  # predictions are evaluated at most here: finite, huge
+UNBOUNDED_STEP = 0.05  # scale of f_s - a for specimens with no upper bound on f_s
+THRESHOLD_RESOLUTION = 0.05  # log-scale resolution of a collapse displacement (2 mm in 40)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Model settings; saved with every calibration run."""
+
+    collapse_law: str = "load"
+    law: str = "comer"
+    specimen_modulus: bool = True
+
+    def __post_init__(self):
+        if self.collapse_law not in COLLAPSE_LAWS:
+            raise ValueError(
+                f"collapse_law must be one of {COLLAPSE_LAWS}, got {self.collapse_law!r}"
+            )
+        if self.law not in ("comer", "seed-eq8"):
+            raise ValueError(f"law must be 'comer' or 'seed-eq8', got {self.law!r}")
+
+    def to_dict(self) -> dict:
+        """The settings as a plain dict."""
+        return asdict(self)
+
+
+@dataclass
+class ModelData:
+    """The arrays each term needs, in SI units, with index maps into the coordinates."""
+
+    materials: list[str]
+    constructions: list[str]
+    specimens: list[str]
+    spec_material: np.ndarray
+    spec_construction: np.ndarray
+    tensile: np.ndarray  # per material, NaN where unknown
+    tip: dict = field(default_factory=dict)
+    profile: dict = field(default_factory=dict)
+    obstacle: dict = field(default_factory=dict)
+    collapse: dict = field(default_factory=dict)
+    excluded: dict = field(default_factory=dict)
+
+    def coords(self) -> dict:
+        """Coordinates for the PyMC model."""
+        out = {
+            "material": self.materials,
+            "construction": self.constructions,
+            "specimen": self.specimens,
+        }
+        for name, term in (
+            ("tip", self.tip),
+            ("marker", self.profile),
+            ("collapse", self.collapse),
+        ):
+            if term:
+                out[f"{name}_obs"] = np.arange(term["n"])
+        if self.obstacle:
+            out["obstacle_step"] = np.arange(self.obstacle["n_steps"])
+            out["obstacle_marker_obs"] = np.arange(self.obstacle["n"])
+        return out
+
+
+def _conditions(ds: xr.Dataset, idx: np.ndarray) -> dict:
+    return {
+        k: ds[k].values[idx].astype(float)
+        for k in ("load", "length", "pressure", "radius", "thickness")
+    }
+
+
+def prepare(ds: xr.Dataset) -> ModelData:
+    """Split a loaded dataset into the model's terms, counting every row left out."""
+    scene = ds["scene"].values.astype(str)
+    collapsed = ds["collapsed"].values.astype(bool)
+    spec_names = list(dict.fromkeys(ds["specimen"].values.astype(str)))
+    spec_index = {s: i for i, s in enumerate(spec_names)}
+    materials = sorted(set(ds["material"].values.astype(str)))
+    constructions = sorted(set(ds["construction"].values.astype(str)))
+    obs_spec = np.array([spec_index[s] for s in ds["specimen"].values.astype(str)])
+    first = {s: int(np.flatnonzero(obs_spec == i)[0]) for i, s in enumerate(spec_names)}
+    spec_material = np.array(
+        [materials.index(str(ds["material"].values[first[s]])) for s in spec_names]
+    )
+    spec_construction = np.array(
+        [constructions.index(str(ds["construction"].values[first[s]])) for s in spec_names]
+    )
+    tensile = np.full(len(materials), np.nan)
+    if "tensile_modulus" in ds:
+        for i, m in enumerate(materials):
+            vals = ds["tensile_modulus"].values[ds["material"].values.astype(str) == m]
+            vals = vals[np.isfinite(vals)]
+            if vals.size:
+                tensile[i] = float(vals[0])
+    data = ModelData(
+        materials, constructions, spec_names, spec_material, spec_construction, tensile
+    )
+    used = np.zeros(ds.sizes["obs"], dtype=bool)
+    excluded: dict[str, int] = {}
+
+    def exclude(mask, reason):
+        n = int(np.count_nonzero(mask & ~used))
+        if n:
+            excluded[reason] = excluded.get(reason, 0) + n
+        used[mask] = True
+
+    y = ds["tip_deflection"].values
+    tip = np.flatnonzero(np.isin(scene, SWEEP_SCENES) & ~collapsed & np.isfinite(y))
+    if tip.size:
+        data.tip = {
+            "n": tip.size,
+            "obs": tip,
+            "spec": obs_spec[tip],
+            "y": y[tip],
+            **_conditions(ds, tip),
+        }
+        used[tip] = True
+
+    pos, defl = ds["position"].values, ds["deflection"].values
+    markers = np.isfinite(pos) & np.isfinite(defl) & ~collapsed
+    prof = np.flatnonzero(markers & (scene == "profile") & np.isfinite(ds["load"].values))
+    if prof.size:
+        keys = list(zip(obs_spec[prof], ds["step"].values[prof], strict=True))
+        steps = list(dict.fromkeys(keys))
+        step_of = np.array([steps.index(k) for k in keys])
+        data.profile = {
+            "step": step_of,
+            "head": np.array([keys.index(k) for k in steps]),
+            "n": prof.size,
+            "obs": prof,
+            "spec": obs_spec[prof],
+            "x": pos[prof],
+            "y": defl[prof],
+            **_conditions(ds, prof),
+        }
+        used[prof] = True
+
+    obst = np.flatnonzero(markers & (scene == "obstacle") & np.isfinite(y))
+    if obst.size:
+        keys = list(zip(obs_spec[obst], ds["step"].values[obst], strict=True))
+        steps = list(dict.fromkeys(keys))
+        step_of = np.array([steps.index(k) for k in keys])
+        head = np.array([obst[keys.index(k)] for k in steps])
+        data.obstacle = {
+            "n": obst.size,
+            "n_steps": len(steps),
+            "obs": obst,
+            "step": step_of,
+            "x": pos[obst],
+            "y": defl[obst],
+            "step_spec": obs_spec[head],
+            "imposed": y[head],
+            **{k: v for k, v in _conditions(ds, head).items() if k != "load"},
+        }
+        used[obst] = True
+
+    ci = collapse_intervals(ds)
+    keep = np.isin(ci["scene"].values.astype(str), COLLAPSE_SCENES)
+    if keep.any():
+        c = ci.isel(sweep=np.flatnonzero(keep))
+        lo = np.nan_to_num(c["moment_fraction_held"].values, nan=0.0)
+        hi = np.where(c["outcome"].values, c["moment_fraction_collapsed"].values, np.inf)
+        term = {
+            "n": int(keep.sum()),
+            "spec": np.array([spec_index[s] for s in c["specimen"].values.astype(str)]),
+            "lo": lo,
+            "hi": hi,
+            "scene": c["scene"].values.astype(str),
+            "kind": c["kind"].values.astype(str),
+            "has_lo": c["held_obs"].values >= 0,
+            "has_hi": c["outcome"].values.astype(bool),
+        }
+        for end in ("held", "collapsed"):
+            for k in ("load", "length", "pressure", "radius", "thickness"):
+                term[f"{k}_{end}"] = np.nan_to_num(c[f"{k}_{end}"].values, nan=1.0)
+        data.collapse = term
+        for i in np.flatnonzero(c["outcome"].values):
+            sp = spec_index[str(c["specimen"].values[i])]
+            rows = (obs_spec == sp) & collapsed & (scene == str(c["scene"].values[i]))
+            used |= rows
+    exclude(
+        collapsed & (scene == "obstacle"),
+        "obstacle markers of a buckled tube (straight-line model)",
+    )
+    exclude(collapsed & (scene != "obstacle"), "collapsed rows with no collapse bracket")
+    exclude(np.ones_like(used), "rows with no observable for any term")
+    if ci.sizes["sweep"] and (~keep).any():
+        excluded["obstacle collapse brackets (sweeps, load unknown)"] = int((~keep).sum())
+    data.excluded = excluded
+    return data
+
+
+def _specimen_collapse_factors(data: ModelData, cf, scatter):
+    """Per-specimen collapse factors f_s, inside the bounds their own data imply.
+
+    A specimen that held at moment fraction a and collapsed at b has a < f_s <= b
+    (f_s = a + (b - a) sigmoid(w)); without a collapse only f_s > a is known
+    (f_s = a + 0.05 exp(w)), a = 0 without a held step. Both collapse laws share
+    this part: it is the deflection model, in which f_s scales wrinkling and the
+    hinge when it exceeds 1 (straight tubes). For f_s < 1 (everted tubes) it does
+    not touch the deflection, and only the load law's collapse term reads it. The population law
+    log f_s ~ Normal(log collapse_factor[m, c], collapse_scatter) enters as a
+    potential with the transform's Jacobian. Sampling f_s inside its bracket is
+    exact interval censoring, and keeps every held step's deflection finite.
+    """
+    import pymc as pm
+    import pytensor.tensor as pt
+
+    n = len(data.specimens)
+    lo, hi = np.zeros(n), np.full(n, np.inf)
+    c = data.collapse
+    if c:
+        lo[c["spec"]] = c["lo"]
+        hi[c["spec"]] = c["hi"]
+    bounded = np.isfinite(hi)
+    width = np.where(bounded, hi - lo, 1.0)
+    # w = 0 is mid-bracket, or 5 % above the last held step where there is no upper bound
+    w = pm.Flat("specimen_collapse_w", dims="specimen")
+    f_b = lo + width * pm.math.sigmoid(w)
+    f_u = lo + UNBOUNDED_STEP * pt.exp(w)
+    f_s = pt.switch(bounded, f_b, f_u)
+    log_jac = pt.switch(
+        bounded,
+        np.log(width) + pt.log(pm.math.sigmoid(w)) + pt.log(pm.math.sigmoid(-w)),
+        np.log(UNBOUNDED_STEP) + w,
+    )
+    group = cf[data.spec_material, data.spec_construction]
+    logpdf = -pt.log(f_s * scatter) - 0.5 * ((pt.log(f_s) - pt.log(group)) / scatter) ** 2
+    pm.Potential("specimen_collapse_prior", (logpdf + log_jac).sum() - 0.5 * n * np.log(2 * np.pi))
+    return pm.Deterministic("specimen_collapse_factor", f_s, dims="specimen")
+
+
+def _smoothmax1(f):
+    import pytensor.tensor as pt
+
+    return 1.0 + SMOOTH * pt.softplus((f - 1.0) / SMOOTH)
+
+
+def build_model(data: ModelData, settings: Settings):
+    """The PyMC model for ``data`` under ``settings``; only terms with data are built."""
+    import pymc as pm
+    import pytensor.tensor as pt
+
+    from .ops import deflection_factor, slope_factor
+
+    law = settings.law
+    with pm.Model(coords=data.coords()) as model:
+        if np.isfinite(data.tensile).all():
+            ratio = PRIORS["modulus_ratio"].pymc("modulus_ratio", dims="material")
+            modulus = pm.Deterministic("modulus", ratio * data.tensile, dims="material")
+        else:
+            modulus = PRIORS["modulus"].pymc("modulus", dims="material")
+        if settings.specimen_modulus:
+            sigma_e = pm.HalfNormal("specimen_modulus_scatter", 0.15)
+            z_e = pm.Normal("specimen_modulus_z", 0.0, 1.0, dims="specimen")
+            e_s = modulus[data.spec_material] * pt.exp(sigma_e * z_e)
+        else:
+            e_s = modulus[data.spec_material]
+        cf = PRIORS["collapse_factor"].pymc("collapse_factor", dims=("material", "construction"))
+        cf_scatter = PRIORS["collapse_scatter"].pymc("collapse_scatter")
+        f_s = _specimen_collapse_factors(data, cf, cf_scatter)
+        scale_s = _smoothmax1(f_s)
+        sigma = PRIORS["sigma"].pymc("sigma", dims="material")
+
+        def tip_mean(sp, q, length, p, r, t):
+            zeta = pt.minimum(q * length / (p * r**3) / scale_s[sp], XI_CAP)
+            pref = q * length**3 / (3 * np.pi * e_s[sp] * t * r**3)
+            return pref * deflection_factor(zeta, law), zeta
+
+        if data.tip:
+            d = data.tip
+            mu, _ = tip_mean(
+                d["spec"], d["load"], d["length"], d["pressure"], d["radius"], d["thickness"]
+            )
+            pm.Normal(
+                "tip",
+                mu=mu,
+                sigma=sigma[data.spec_material[d["spec"]]],
+                observed=d["y"],
+                dims="tip_obs",
+            )
+
+        if data.profile or data.obstacle:
+            sigma_m = PRIORS["sigma_marker"].pymc("sigma_marker")
+
+        def shape(zeta_step, step, r):
+            # y(x) / (Q L^3 / (3 pi E t R^3)) = h_L - r^3 h_x - 3/2 r (g_L - r^2 g_x);
+            # h_L and g_L once per step, h_x and g_x once per marker
+            hl, gl = deflection_factor(zeta_step, law), slope_factor(zeta_step, law)
+            zx = r * zeta_step[step]
+            hx, gx = deflection_factor(zx, law), slope_factor(zx, law)
+            return hl[step] - r**3 * hx - 1.5 * r * (gl[step] - r * r * gx), hl
+
+        if data.profile:
+            d = data.profile
+            h = d["head"]  # the first marker row of each step
+            zeta = pt.minimum(
+                d["load"][h]
+                * d["length"][h]
+                / (d["pressure"][h] * d["radius"][h] ** 3)
+                / scale_s[d["spec"][h]],
+                XI_CAP,
+            )
+            pref = (
+                d["load"]
+                * d["length"] ** 3
+                / (3 * np.pi * e_s[d["spec"]] * d["thickness"] * d["radius"] ** 3)
+            )
+            s, _ = shape(zeta, d["step"], d["x"] / d["length"])
+            pm.Normal("marker", mu=pref * s, sigma=sigma_m, observed=d["y"], dims="marker_obs")
+
+        if data.obstacle:
+            d = data.obstacle
+            u = pm.Normal("obstacle_u", 0.0, 1.5, dims="obstacle_step")
+            zeta_step = pm.Deterministic(
+                "obstacle_xi", np.pi * pm.math.sigmoid(u), dims="obstacle_step"
+            )
+            sp = d["step_spec"]
+            load = pm.Deterministic(
+                "obstacle_load",
+                zeta_step * scale_s[sp] * d["pressure"] * d["radius"] ** 3 / d["length"],
+                dims="obstacle_step",
+            )
+            pref_step = (
+                load * d["length"] ** 3 / (3 * np.pi * e_s[sp] * d["thickness"] * d["radius"] ** 3)
+            )
+            st = d["step"]
+            s, h_step = shape(zeta_step, st, d["x"] / d["length"][st])
+            pm.Normal(
+                "obstacle_marker",
+                mu=pref_step[st] * s,
+                sigma=sigma_m,
+                observed=d["y"],
+                dims="obstacle_marker_obs",
+            )
+            tip_pred = pref_step * h_step
+            pm.Normal(
+                "obstacle_tip",
+                mu=tip_pred,
+                sigma=sigma_m,
+                observed=d["imposed"],
+                dims="obstacle_step",
+            )
+
+        if data.collapse:
+            c = data.collapse
+            sp = c["spec"]
+            group = (data.spec_material[sp], data.spec_construction[sp])
+            if settings.collapse_law == "load":
+                # the bracket itself constrains f_s (above); its marginal probability under
+                # the population law is what a new specimen's collapse is predicted with
+                loglik = interval_logp(c["lo"], c["hi"], cf[group], cf_scatter)
+            else:
+                thr = PRIORS["displacement_threshold"].pymc(
+                    "displacement_threshold", dims=("material", "construction")
+                )
+                thr_scatter = PRIORS["collapse_scatter"].pymc(
+                    "threshold_scatter", dims=("material", "construction")
+                )
+                ends = []
+                for end, present in (("held", c["has_lo"]), ("collapsed", c["has_hi"])):
+                    cond = (
+                        c[f"{k}_{end}"]
+                        for k in ("load", "length", "pressure", "radius", "thickness")
+                    )
+                    # capped at XI_CAP the deflection is huge but finite, so a collapse at the
+                    # model's own hinge is certain without a jump in the log-density
+                    y, _ = tip_mean(sp, *cond)
+                    # absent ends: far outside any threshold, and finite so no 0 * inf gradient
+                    ends.append(pt.switch(present, y, 1e-12 if end == "held" else 1e3))
+                # widened by THRESHOLD_RESOLUTION: two steps below wrinkling deflect alike
+                # (a pressure sweep), and a collapse between them is then still possible
+                lo_end = ends[0] * np.exp(-THRESHOLD_RESOLUTION)
+                hi_end = ends[1] * np.exp(THRESHOLD_RESOLUTION)
+                loglik = interval_logp(lo_end, hi_end, thr[group], thr_scatter[group])
+                pm.Potential("collapse", loglik.sum())
+            pm.Deterministic("collapse_loglik", loglik, dims="collapse_obs")
+    return model

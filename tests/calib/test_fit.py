@@ -1,0 +1,175 @@
+"""Calibration runs: recovery of the generator's truth, saving, loading, comparing.
+
+The sampling tests are slow (tens of seconds each) and share two runs per session.
+"""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+from evertcal.calib import fit
+from evertcal.calib.model import Settings
+from evertcal.datasets import default_truth, load_default
+
+# A parameter is recovered when the truth lies within Z_TOL posterior standard deviations
+# of the posterior mean. Over the ~15 parameters checked, a 3.3-sd miss has probability
+# about 1.5 % in all (0.1 % each) if the posterior is calibrated, so a failure means a bug.
+Z_TOL = 3.3
+
+
+@pytest.fixture(scope="module")
+def ds():
+    return load_default()
+
+
+@pytest.fixture(scope="module")
+def sweeps(ds):
+    keep = np.isin(ds["scene"].values, ["load_sweep", "length_sweep", "pressure_sweep"])
+    out = ds.isel(obs=np.flatnonzero(keep))
+    out.attrs = dict(ds.attrs)
+    return out
+
+
+@pytest.fixture(scope="module")
+def run_load(ds):
+    return fit.calibrate(ds, Settings("load"), draws=500, tune=500, chains=2, progress=False)
+
+
+@pytest.fixture(scope="module")
+def run_pair(sweeps):
+    kw = {"draws": 400, "tune": 400, "chains": 2, "progress": False}
+    return {law: fit.calibrate(sweeps, Settings(law), **kw) for law in ("load", "displacement")}
+
+
+def _z(post, truth):
+    return abs(float(post.mean()) - truth) / float(post.std())
+
+
+@pytest.mark.slow
+def test_recovers_the_generator_truth(run_load):
+    truth = default_truth()
+    post = run_load["posterior"]
+    for m, E in truth["modulus"].items():
+        assert _z(post["modulus"].sel(material=m), E) < Z_TOL, m
+    assert _z(post["modulus_ratio"].sel(material="nylon"), truth["modulus_ratio"]["nylon"]) < Z_TOL
+    for m, per in truth["collapse"].items():
+        for c, spec in per.items():
+            if spec["law"] != "load":
+                continue
+            realized = spec["collapse_factor"]["realized_mean"]
+            assert _z(post["collapse_factor"].sel(material=m, construction=c), realized) < Z_TOL
+    for m in ("LDPE", "nylon"):
+        assert _z(post["sigma"].sel(material=m), truth["noise"]["tip_deflection_sd"]) < Z_TOL
+    assert _z(post["sigma_marker"], truth["noise"]["marker_deflection_sd"]) < Z_TOL
+    assert _z(post["specimen_modulus_scatter"], truth["specimen_log_modulus_sd"]) < Z_TOL
+
+
+@pytest.mark.slow
+def test_diagnostics_pass_and_groups_are_complete(run_load):
+    diag = fit.diagnostics(run_load)
+    assert diag["max_r_hat"] < 1.02
+    assert diag["divergences"] == 0
+    for group in ("posterior", "posterior_predictive", "log_likelihood", "observed_data"):
+        assert group in run_load.children
+    ll = run_load["log_likelihood"]
+    assert {"tip", "marker", "obstacle_marker", "collapse"} <= set(ll.data_vars)
+    attrs = run_load.attrs
+    assert json.loads(attrs["settings"])["collapse_law"] == "load"
+    assert attrs["data_sha256"] == load_default().attrs["sha256"]
+    assert attrs["created_utc"].endswith("+00:00")
+
+
+@pytest.mark.slow
+def test_posterior_predictive_covers_the_tip_deflections(run_load):
+    # 90 % predictive intervals should hold about 90 % of the observations: with n of
+    # them, a calibrated model gives a fraction within 0.9 +- 3 sqrt(0.09 / n).
+    rep = run_load["posterior_predictive"]["tip"].values.reshape(
+        -1, run_load["observed_data"]["tip"].size
+    )
+    obs = run_load["observed_data"]["tip"].values
+    lo, hi = np.quantile(rep, [0.05, 0.95], axis=0)
+    inside = np.mean((obs >= lo) & (obs <= hi))
+    assert abs(inside - 0.9) < 3 * np.sqrt(0.09 / obs.size)
+
+
+@pytest.mark.slow
+def test_displacement_law_recovers_the_everted_ldpe_threshold(run_pair):
+    truth = default_truth()["collapse"]["LDPE"]["everted"]["displacement_threshold"]
+    post = run_pair["displacement"]["posterior"]["displacement_threshold"]
+    assert _z(post.sel(material="LDPE", construction="everted"), truth["realized_mean"]) < Z_TOL
+
+
+@pytest.mark.slow
+def test_compare_ranks_the_collapse_laws(run_pair):
+    result = fit.compare(run_pair)
+    assert set(result["ranking"]) == {"load", "displacement"}
+    assert result["elpd_diff"][result["ranking"][0]] == 0.0
+    assert result["elpd_diff"][result["ranking"][1]] >= 0.0
+    assert abs(sum(result["weight"].values()) - 1.0) < 1e-9
+    assert all(np.isfinite(v) for v in result["dse"].values())
+
+
+@pytest.mark.slow
+def test_save_and_load_round_trip(run_pair, sweeps, tmp_path):
+    run = run_pair["load"]
+    path = fit.save_run(run, tmp_path / "run.nc")
+    back = fit.load_run(path, sweeps)
+    np.testing.assert_array_equal(
+        back["posterior"]["modulus"].values, run["posterior"]["modulus"].values
+    )
+    assert fit.run_settings(back) == Settings("load")
+    assert [p.name for p in tmp_path.iterdir()] == ["run.nc"]  # no temporary left behind
+    other = sweeps.copy()
+    other.attrs = {**sweeps.attrs, "sha256": "0" * 64}
+    with pytest.raises(fit.RunError, match="fitted to data with SHA-256"):
+        fit.load_run(path, other)
+
+
+@pytest.mark.slow
+def test_an_interrupted_save_keeps_the_old_run(run_pair, tmp_path, monkeypatch):
+    path = fit.save_run(run_pair["load"], tmp_path / "run.nc")
+    before = path.read_bytes()
+
+    def boom(self, target, **kwargs):
+        with open(target, "wb") as fh:
+            fh.write(b"half a file")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(xr.DataTree, "to_netcdf", boom)
+    with pytest.raises(KeyboardInterrupt):
+        fit.save_run(run_pair["load"], path)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["run.nc"]
+
+
+def test_load_run_rejects_what_is_not_a_run(tmp_path):
+    with pytest.raises(fit.RunError, match="no such run file"):
+        fit.load_run(tmp_path / "missing.nc")
+    bad = tmp_path / "bad.nc"
+    bad.write_text("not netcdf")
+    with pytest.raises(fit.RunError, match="not a readable run file"):
+        fit.load_run(bad)
+    other = tmp_path / "other.nc"
+    xr.DataTree(xr.Dataset({"x": ("a", [1.0])})).to_netcdf(other, engine="h5netcdf")
+    with pytest.raises(fit.RunError, match="schema None, expected"):
+        fit.load_run(other)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"draws": 0}, "draws must be an integer >= 1"),
+        ({"chains": 1.5}, "chains must be an integer >= 1"),
+        ({"tune": -1}, "tune must be an integer >= 0"),
+        ({"sampler": "emcee"}, "sampler must be one of"),
+    ],
+)
+def test_calibrate_rejects_bad_arguments(ds, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        fit.calibrate(ds, **kwargs)
+
+
+def test_compare_needs_two_runs():
+    with pytest.raises(ValueError, match="at least two runs"):
+        fit.compare({"a": None})

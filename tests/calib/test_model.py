@@ -1,0 +1,132 @@
+"""The model is assembled from the data, and its log-density equals an independent numpy twin."""
+
+import numpy as np
+import pytensor
+import pytest
+from evertcal.calib import likelihood as lk
+from evertcal.calib.model import SMOOTH, UNBOUNDED_STEP, Settings, build_model, prepare
+from evertcal.datasets import load_default
+from scipy import stats
+
+from evertcal import forward
+
+
+@pytest.fixture(scope="module")
+def ds():
+    return load_default()
+
+
+def _subset(ds, scenes):
+    return ds.isel(obs=np.flatnonzero(np.isin(ds["scene"].values, scenes)))
+
+
+def test_every_row_is_used_or_counted(ds):
+    data = prepare(ds)
+    used = sum(t["n"] for t in (data.tip, data.profile, data.obstacle))
+    collapsed_in_brackets = int(data.collapse["has_hi"].sum())
+    excluded_rows = sum(v for k, v in data.excluded.items() if "brackets" not in k)
+    # each collapse bracket's collapsed step is a single row in the sweep scenes, but a
+    # profile step has one row per marker: count the collapsed rows directly instead
+    collapsed_rows = int(ds["collapsed"].values[ds["scene"].values != "obstacle"].sum())
+    assert collapsed_in_brackets <= collapsed_rows
+    assert used + collapsed_rows + excluded_rows == ds.sizes["obs"]
+
+
+@pytest.mark.parametrize(
+    ("scenes", "present", "absent"),
+    [
+        (["load_sweep"], {"tip", "collapse_loglik"}, {"marker", "obstacle_marker"}),
+        (["profile"], {"marker"}, {"tip", "obstacle_marker"}),
+        (["obstacle"], {"obstacle_marker", "obstacle_tip"}, {"tip", "marker", "collapse_loglik"}),
+    ],
+)
+def test_only_terms_with_data_are_built(ds, scenes, present, absent):
+    model = build_model(prepare(_subset(ds, scenes)), Settings())
+    names = set(model.named_vars)
+    assert present <= names
+    assert not (absent & names)
+
+
+def test_displacement_law_adds_its_threshold(ds):
+    names = set(
+        build_model(prepare(_subset(ds, ["load_sweep"])), Settings("displacement")).named_vars
+    )
+    assert {"displacement_threshold", "threshold_scatter", "collapse"} <= names
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"collapse_law": "weight"}, "collapse_law must be one of"),
+        ({"law": "euler"}, "law must be 'comer' or 'seed-eq8'"),
+    ],
+)
+def test_settings_reject_bad_values(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Settings(**kwargs)
+
+
+def _values(model, names, point):
+    outs = model.replace_rvs_by_values([model[n] for n in names])
+    fn = pytensor.function(model.value_vars, outs, on_unused_input="ignore")
+    return fn(**point)
+
+
+def test_model_logp_equals_its_numpy_twin(ds):
+    data = prepare(_subset(ds, ["load_sweep", "profile"]))
+    model = build_model(data, Settings())
+    rng = np.random.default_rng(3)
+    point = model.initial_point()
+    for name in point:
+        point[name] = point[name] + rng.normal(0, 0.1, point[name].shape)
+    names = (
+        "modulus",
+        "specimen_collapse_factor",
+        "collapse_factor",
+        "sigma",
+        "sigma_marker",
+        "collapse_scatter",
+        "specimen_modulus_scatter",
+        "specimen_modulus_z",
+        "collapse_loglik",
+    )
+    E, f_s, cf, sigma, sigma_m, scatter, sig_e, z_e, ll = _values(model, names, point)
+    e_s = E[data.spec_material] * np.exp(sig_e * z_e)
+    scale = 1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH)
+    # tip term: h(xi / s) is the deflection at pressure p s (xi = Q L / (p R^3))
+    t = data.tip
+    mu = forward.tip_deflection(
+        t["load"],
+        t["length"],
+        t["pressure"] * scale[t["spec"]],
+        t["radius"],
+        t["thickness"],
+        e_s[t["spec"]],
+    )
+    tip = stats.norm.logpdf(t["y"], mu, sigma[data.spec_material[t["spec"]]]).sum()
+    m = data.profile
+    mu = forward.deflection_profile(
+        m["x"],
+        m["load"],
+        m["length"],
+        m["pressure"] * scale[m["spec"]],
+        m["radius"],
+        m["thickness"],
+        e_s[m["spec"]],
+    )
+    marker = stats.norm.logpdf(m["y"], mu, sigma_m).sum()
+    logps = model.point_logps(point, round_vals=12)
+    np.testing.assert_allclose(logps["tip"], tip, rtol=1e-10)
+    np.testing.assert_allclose(logps["marker"], marker, rtol=1e-10)
+    # the collapse bracket's log-likelihood under the population law
+    c = data.collapse
+    group = cf[data.spec_material[c["spec"]], data.spec_construction[c["spec"]]]
+    np.testing.assert_allclose(
+        ll, lk.interval_logp_np(c["lo"], c["hi"], group, scatter), rtol=1e-10
+    )
+    # every specimen's collapse factor lies in its bracket
+    lo = np.zeros(len(data.specimens))
+    hi = np.full(len(data.specimens), np.inf)
+    lo[c["spec"]], hi[c["spec"]] = c["lo"], c["hi"]
+    assert np.all((f_s > lo) & (f_s <= hi))
+    assert UNBOUNDED_STEP > 0
