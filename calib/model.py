@@ -299,12 +299,21 @@ def _smoothmax1(f):
     return 1.0 + SMOOTH * pt.softplus((f - 1.0) / SMOOTH)
 
 
-def build_model(data: ModelData, settings: Settings):
-    """The PyMC model for ``data`` under ``settings``; only terms with data are built."""
+def build_model(data: ModelData, settings: Settings, functions=None):
+    """The PyMC model for ``data`` under ``settings``; only terms with data are built.
+
+    ``functions`` may replace the universal functions, as a pair
+    ``(deflection_factor, slope_factor)`` of callables ``f(xi, law) -> tensor``
+    (the benchmark's naive baseline does); by default the compiled Ops of
+    :mod:`evertcal.calib.ops`.
+    """
     import pymc as pm
     import pytensor.tensor as pt
 
-    from .ops import deflection_factor, slope_factor
+    if functions is None:
+        from .ops import deflection_factor, slope_factor
+    else:
+        deflection_factor, slope_factor = functions
 
     law = settings.law
     with pm.Model(coords=data.coords()) as model:
