@@ -229,14 +229,45 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from evertcal.reports import bench_forward, forward_report
+    from evertcal.calib import fit
+    from evertcal.calib.model import COLLAPSE_LAWS, Settings
+    from evertcal.datasets import default_truth, load_default
+    from evertcal.reports import bench_forward
+    from evertcal.reports.calibration_report import write_report
 
-    print("[1/1] forward model benchmark and stability checks", file=sys.stderr)
-    results = bench_forward.run(
-        quick=args.fast, progress=lambda m: print("  " + m, file=sys.stderr)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    n_stages = 4
+
+    def stage(i, text):
+        print(f"[{i}/{n_stages}] {text}", file=sys.stderr, flush=True)
+
+    stage(1, "loading and validating the bundled synthetic seed dataset")
+    ds = load_default()
+    scenes = ", ".join(sorted(set(ds["scene"].values.astype(str).tolist())))
+    print(f"      {ds.sizes['obs']} rows; scenes: {scenes}", file=sys.stderr)
+    draws, tune, chains = (300, 300, 2) if args.fast else (1000, 500, 4)
+    runs = {}
+    for law in COLLAPSE_LAWS:
+        stage(2, f"calibrating under the {law} collapse law ({chains} chains x {draws} draws)")
+        tree = fit.calibrate(
+            ds, Settings(collapse_law=law), draws=draws, tune=tune, chains=chains, progress=False
+        )
+        fit.save_run(tree, out / f"run_{law}.nc")
+        runs[law] = tree
+        for w in fit.diagnostic_warnings(fit.diagnostics(tree)):
+            print(f"      WARNING ({law}): {w}", file=sys.stderr)
+    stage(3, "comparing the collapse laws by PSIS-LOO")
+    comparison = fit.compare(runs)
+    print(f"      ranking: {comparison['ranking']}", file=sys.stderr)
+    stage(4, "forward benchmark and the report")
+    forward_results = bench_forward.run(quick=args.fast, progress=lambda m: None)
+    index = write_report(out, runs, ds, comparison, forward_results, truth=default_truth())
+    _print_summary(
+        fit.summary(runs["load"]),
+        fit.diagnostics(runs["load"]),
+        json.loads(runs["load"].attrs["excluded_rows"]),
     )
-    index = forward_report.write(results, Path(args.out))
-    _print_forward_bench(results)
     print(f"\nreport written to {index.resolve()}")
     return 0
 

@@ -1,0 +1,257 @@
+"""The calibration report: parameters, model comparison, posterior predictive checks, provenance.
+
+Built from saved runs (see :mod:`evertcal.calib.fit`); one section per scene
+that has data, none for a scene without.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import platform
+from importlib.metadata import version
+from pathlib import Path
+
+import numpy as np
+
+from .forward_report import forward_section, plot_error_curve, plot_error_vs_time
+from .html import page, table
+
+__all__ = ["write_report"]
+
+_SCENE_TITLES = {
+    "load_sweep": "Load sweep",
+    "length_sweep": "Length sweep",
+    "pressure_sweep": "Pressure sweep",
+    "profile": "Profile markers",
+    "obstacle": "Obstacle markers",
+}
+_HUMAN = {"Pa": (1e-6, "MPa"), "m": (1e3, "mm"), "1": (1.0, "")}
+
+
+def _mpl():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _pm(v: dict) -> str:
+    k, unit = _HUMAN.get(v["unit"], (1.0, v["unit"]))
+    sd = v["sd"] * k
+    digits = max(0, -int(np.floor(np.log10(sd))) + 1) if sd > 0 else 3
+    return f"{v['mean'] * k:.{digits}f} ± {sd:.{digits}f} {unit}".strip()
+
+
+def _interval(v: dict) -> str:
+    k, unit = _HUMAN.get(v["unit"], (1.0, v["unit"]))
+    return f"[{v['q05'] * k:.4g}, {v['q95'] * k:.4g}] {unit}".strip()
+
+
+def _truth_value(truth: dict | None, name: str) -> str:
+    if not truth:
+        return ""
+    base, _, idx = name.partition("[")
+    keys = idx.rstrip("]").split(",") if idx else []
+    try:
+        if base == "modulus":
+            return f"{truth['modulus'][keys[0]] / 1e6:.4g} MPa"
+        if base == "modulus_ratio":
+            return f"{truth['modulus_ratio'][keys[0]]:.4g}"
+        if base == "collapse_factor":
+            spec = truth["collapse"][keys[0]][keys[1]]
+            if spec["law"] == "load":
+                return f"{spec['collapse_factor']['realized_mean']:.4g}"
+            implied = np.mean(list(spec["implied_collapse_factor"].values()))
+            return f"(displacement law; implied {implied:.3g})"
+        if base == "displacement_threshold":
+            spec = truth["collapse"][keys[0]][keys[1]]
+            if spec["law"] == "displacement":
+                return f"{spec['displacement_threshold']['realized_mean'] * 1e3:.4g} mm"
+            return "(load law)"
+        if base == "sigma":
+            return f"{truth['noise']['tip_deflection_sd'] * 1e3:.3g} mm"
+        if base == "sigma_marker":
+            return f"{truth['noise']['marker_deflection_sd'] * 1e3:.3g} mm"
+        if base == "specimen_modulus_scatter":
+            return f"{truth['specimen_log_modulus_sd']:.3g}"
+    except (KeyError, IndexError):
+        return ""
+    return ""
+
+
+_SEED_REF = {
+    "modulus_ratio[nylon]": "0.25 (Discussion: E_model = .25 E_longitudinal)",
+    "collapse_factor[LDPE,everted]": "0.79 (Discussion: everted LDPE at 79 %)",
+    "collapse_factor[nylon,everted]": "0.86 (Discussion: everted nylon at 86 %)",
+    "collapse_factor[LDPE,straight]": "1.10 (Discussion: straight LDPE at 110 %)",
+    "collapse_factor[nylon,straight]": "1.07 (Discussion: straight nylon at 107 %)",
+}
+
+
+def _parameter_section(name: str, summary: dict, truth: dict | None) -> str:
+    rows = []
+    for p, v in summary.items():
+        rows.append(
+            [
+                p,
+                _pm(v),
+                _interval(v),
+                f"{v['r_hat']:.3f}",
+                f"{v['ess_bulk']:.0f}",
+                _truth_value(truth, p),
+                _SEED_REF.get(p, ""),
+            ]
+        )
+    return f"<h3>collapse law: {html.escape(name)}</h3>" + table(
+        ["parameter", "mean ± sd", "90 % interval", "R-hat", "ESS", "generator truth", "seed"],
+        rows,
+    )
+
+
+def _ppc_plot(tree, ds, scene: str, path: Path) -> bool:
+    """Observed against replicated tip deflection (or marker deflection) for one scene."""
+    plt = _mpl()
+    scenes = ds["scene"].values.astype(str)
+    var = {"profile": "marker", "obstacle": "obstacle_marker"}.get(scene, "tip")
+    if var not in tree["posterior_predictive"]:
+        return False
+    from evertcal.calib.model import prepare
+
+    data = prepare(ds)
+    term = {"tip": data.tip, "marker": data.profile, "obstacle_marker": data.obstacle}[var]
+    rows = term["obs"]
+    keep = scenes[rows] == scene
+    if not keep.any():
+        return False
+    rep = tree["posterior_predictive"][var].values.reshape(-1, len(rows))[:, keep]
+    obs = term["y"][keep]
+    lo, med, hi = np.quantile(rep, [0.05, 0.5, 0.95], axis=0)
+    fig, ax = plt.subplots(figsize=(5.6, 4.4))
+    mats = ds["material"].values.astype(str)[rows][keep]
+    cons = ds["construction"].values.astype(str)[rows][keep]
+    for m in sorted(set(mats)):
+        for c in sorted(set(cons)):
+            sel = (mats == m) & (cons == c)
+            if sel.any():
+                ax.errorbar(
+                    med[sel] * 1e3,
+                    obs[sel] * 1e3,
+                    xerr=[(med - lo)[sel] * 1e3, (hi - med)[sel] * 1e3],
+                    fmt="o",
+                    ms=3,
+                    alpha=0.6,
+                    label=f"{m}, {c}",
+                )
+    top = max(float(np.max(hi)), float(np.max(obs))) * 1e3
+    bottom = min(float(np.min(lo)), float(np.min(obs)), 0.0) * 1e3
+    ax.plot([bottom, top], [bottom, top], "k--", lw=0.8)
+    ax.set_xlabel("replicated (posterior predictive median, 90 % band), mm")
+    ax.set_ylabel("observed, mm")
+    ax.set_title(f"{_SCENE_TITLES[scene]}: observed against replicated")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    inside = np.mean((obs >= lo) & (obs <= hi))
+    path.with_suffix(".json").write_text(
+        json.dumps({"coverage90": float(inside), "n": int(obs.size)})
+    )
+    return True
+
+
+def write_report(
+    out: Path,
+    runs: dict,
+    ds,
+    comparison: dict | None = None,
+    forward_results: dict | None = None,
+    truth: dict | None = None,
+) -> Path:
+    """Write ``out/index.html`` with its figures beside it; returns the path of the page."""
+    from evertcal.calib import fit
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    sections: list[tuple[str, str]] = []
+    scenes = [s for s in _SCENE_TITLES if s in set(ds["scene"].values.astype(str))]
+    counts = {s: int(np.sum(ds["scene"].values.astype(str) == s)) for s in scenes}
+    first = next(iter(runs.values()))
+    excluded = json.loads(first.attrs.get("excluded_rows", "{}"))
+    intro = table(["scene", "rows"], [[_SCENE_TITLES[s], n] for s, n in counts.items()])
+    if excluded:
+        intro += "<p>Left out of every term, with the reason:</p>" + table(
+            ["reason", "rows"], [[k, v] for k, v in excluded.items()]
+        )
+    sections.append(("Data", intro))
+    params = "".join(_parameter_section(n, fit.summary(t), truth) for n, t in runs.items())
+    sections.append(("Parameters", params))
+    if comparison:
+        rows = [
+            [
+                n,
+                f"{comparison['elpd_loo'][n]:.2f}",
+                f"{comparison['p_loo'][n]:.2f}",
+                f"{comparison['elpd_diff'][n]:.2f}",
+                f"{comparison['dse'][n]:.2f}",
+                f"{comparison['weight'][n]:.3f}",
+                f"{comparison['pareto_k_max'][n]:.2f}",
+            ]
+            for n in comparison["ranking"]
+        ]
+        best, other = comparison["ranking"][:2]
+        diff, dse = comparison["elpd_diff"][other], comparison["dse"][other]
+        verdict = "clearly" if diff > 2 * dse else "not clearly (within 2 standard errors)"
+        sections.append(
+            (
+                "Model comparison: collapse laws (PSIS-LOO on the collapse brackets)",
+                table(
+                    ["law", "elpd_loo", "p_loo", "elpd_diff", "dse", "weight", "max Pareto k"], rows
+                )
+                + f"<p>The <b>{html.escape(best)}</b> law is {verdict} preferred over the "
+                f"{html.escape(other)} law on these data.</p>",
+            )
+        )
+    for scene in scenes:
+        figs = []
+        for law, tree in runs.items():
+            fname = f"ppc_{law}_{scene}.png"
+            if _ppc_plot(tree, ds, scene, out / fname):
+                cov = json.loads((out / fname).with_suffix(".json").read_text())
+                figs.append(
+                    f'<figure><img src="{fname}" alt="{html.escape(scene)} {law}">'
+                    f"<figcaption>{law} law: {100 * cov['coverage90']:.0f} % of {cov['n']} "
+                    "observations inside their 90 % predictive band</figcaption></figure>"
+                )
+        if figs:
+            sections.append((_SCENE_TITLES[scene], "".join(figs)))
+    diag_rows = []
+    for n, t in runs.items():
+        d = fit.diagnostics(t)
+        warn = "; ".join(fit.diagnostic_warnings(d)) or "all pass"
+        diag_rows.append(
+            [n, f"{d['max_r_hat']:.3f}", f"{d['min_ess_bulk']:.0f}", d["divergences"], warn]
+        )
+    sections.append(
+        ("Diagnostics", table(["law", "max R-hat", "min ESS", "divergences", "verdict"], diag_rows))
+    )
+    if forward_results:
+        plot_error_vs_time(forward_results, out / "forward_error_vs_time.png")
+        plot_error_curve(forward_results, out / "forward_error_curve.png")
+        sections += [(f"Numerics: {h}", b) for h, b in forward_section(forward_results)]
+    prov = [
+        ["evertcal", first.attrs.get("evertcal_version", "")],
+        ["data", first.attrs.get("data_source", "")],
+        ["data SHA-256", first.attrs.get("data_sha256", "")],
+        ["created (UTC)", first.attrs.get("created_utc", "")],
+        ["python", platform.python_version()],
+    ] + [[pkg, version(pkg)] for pkg in ("numpy", "scipy", "pymc", "pytensor", "arviz", "nutpie")]
+    for n, t in runs.items():
+        prov.append([f"settings ({n})", t.attrs.get("settings", "")])
+        prov.append([f"sampler ({n})", t.attrs.get("sampler", "")])
+    sections.append(("Provenance", table(["item", "value"], prov, left=2)))
+    index = out / "index.html"
+    index.write_text(page("evertcal: calibration report", sections))
+    return index

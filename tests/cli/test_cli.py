@@ -1,0 +1,110 @@
+"""The command line: unit strings, JSON shapes, and the calibrate/compare round trip."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from evertcal.datasets import default_materials_path, default_path
+
+from evertcal import forward
+from evertcal.cli import main
+
+BEAM = [
+    "--load",
+    "0.155N",
+    "--length",
+    "0.357m",
+    "--pressure",
+    "10.34kPa",
+    "--radius",
+    "12.7mm",
+    "--thickness",
+    "0.0508mm",
+    "--modulus",
+    "227MPa",
+]
+
+
+def test_forward_json_matches_the_library(capsys):
+    assert main(["forward", *BEAM, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    want = forward.tip_deflection(0.155, 0.357, 10.34e3, 0.0127, 50.8e-6, 227e6)
+    assert math.isclose(doc["tip_deflection"]["value"], float(want), rel_tol=1e-14)
+    assert doc["tip_deflection"]["unit"] == "m"
+    assert math.isclose(doc["collapse_load"]["value"], np.pi * 10.34e3 * 0.0127**3 / 0.357)
+    assert doc["collapsed"] is False
+
+
+def test_forward_accepts_a_hung_mass_as_load(capsys):
+    args = [a if a != "0.155N" else "15.8g" for a in BEAM]
+    assert main(["forward", *args, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    want = forward.tip_deflection(15.8e-3 * 9.80665, 0.357, 10.34e3, 0.0127, 50.8e-6, 227e6)
+    assert math.isclose(doc["tip_deflection"]["value"], float(want), rel_tol=1e-14)
+
+
+def test_forward_reports_collapse(capsys):
+    args = [a if a != "0.155N" else "0.2N" for a in BEAM]
+    assert main(["forward", *args]) == 0
+    assert "COLLAPSED" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        ("0.357m", "0.357kPa", "is not a length"),
+        ("10.34kPa", "10.34", "has no unit"),
+        ("227MPa", "lots", "cannot read 'lots'"),
+    ],
+)
+def test_forward_rejects_bad_units(capsys, old, new, match):
+    args = [a if a != old else new for a in BEAM]
+    with pytest.raises(SystemExit):
+        main(["forward", *args])
+    assert match in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_calibrate_and_compare_json(tmp_path, capsys):
+    import pandas as pd
+
+    frame = pd.read_csv(default_path())
+    small = frame[frame["scene"] == "load_sweep"]
+    data = tmp_path / "small.csv"
+    small.to_csv(data, index=False)
+    runs = []
+    for law in ("load", "displacement"):
+        out = tmp_path / f"{law}.nc"
+        code = main(
+            [
+                "calibrate",
+                str(data),
+                "--materials",
+                str(default_materials_path()),
+                "--collapse-law",
+                law,
+                "--out",
+                str(out),
+                "--draws",
+                "200",
+                "--tune",
+                "200",
+                "--chains",
+                "2",
+                "--json",
+            ]
+        )
+        assert code == 0
+        doc = json.loads(capsys.readouterr().out)
+        assert set(doc) == {"parameters", "diagnostics", "excluded_rows", "output"}
+        assert set(doc["diagnostics"]) == {"max_r_hat", "min_ess_bulk", "divergences"}
+        for name in ("modulus[LDPE]", "modulus_ratio[nylon]", "collapse_factor[LDPE,everted]"):
+            assert set(doc["parameters"][name]) == {"mean", "sd", "q05", "q95", "unit"}
+        assert doc["parameters"]["modulus[LDPE]"]["unit"] == "Pa"
+        assert doc["output"] == str(out) and out.exists()
+        runs.append(str(out))
+    assert main(["compare", *runs, "--json"]) == 0
+    cmp = json.loads(capsys.readouterr().out)
+    assert {"ranking", "elpd_diff", "dse", "weight"} <= set(cmp)
+    assert set(cmp["ranking"]) == {"load", "displacement"}
