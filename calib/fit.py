@@ -54,7 +54,7 @@ UNITS = {
     "sigma_marker": "m",
 }
 THRESHOLDS = {"r_hat": 1.01, "ess_bulk": 400}
-NUTPIE_OPTIONS = {"low_rank_modified_mass_matrix": True}
+NUTPIE_OPTIONS = {"adaptation": "low_rank"}
 
 
 class RunError(ValueError):
@@ -111,7 +111,7 @@ def calibrate(
         # nutpie's low-rank mass matrix follows the posterior's correlated directions
         # (specimen effects against their population): on the bundled data it cut the
         # leapfrog steps per draw from about 90 to 15 at equal ESS, with 0 divergences
-        kwargs = {"nuts_sampler_kwargs": NUTPIE_OPTIONS}
+        kwargs = {"nuts": NUTPIE_OPTIONS}
     with warnings.catch_warnings():
         # PyMC's first warm-up trajectories can overflow numpy in its kinetic energy
         # (a divergent step, counted as such); that is not an error of the run
@@ -291,6 +291,8 @@ def compare(runs: dict[str, xr.DataTree]) -> dict:
 
     Returns ``{"ranking": [...], "elpd_diff": {...}, "dse": {...}, "weight": {...},
     "elpd_loo": {...}, "p_loo": {...}, "pareto_k_max": {...}}``, best run first.
+    ``elpd_diff`` is each run's elpd minus the best run's (0 for the best, negative for
+    the others), ``dse`` the standard error of that difference.
     """
     import arviz as az
 
@@ -303,7 +305,7 @@ def compare(runs: dict[str, xr.DataTree]) -> dict:
         raise ValueError(f"the runs have different numbers of collapse observations: {n}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # Pareto-k warnings are reported in the table
-        table = az.compare(runs, var_name="collapse")
+        table = az.compare(runs, var_name="collapse", round_to="none")
         khat = {
             k: float(np.max(az.loo(tree, var_name="collapse", pointwise=True).pareto_k))
             for k, tree in runs.items()

@@ -147,6 +147,10 @@ def _ppc_plot(tree, ds, scene: str, path: Path) -> bool:
                 )
     top = max(float(np.max(hi)), float(np.max(obs))) * 1e3
     bottom = min(float(np.min(lo)), float(np.min(obs)), 0.0) * 1e3
+    if np.all(obs > 0) and np.all(lo > 0):  # tip deflections span decades near collapse
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        bottom = 0.8 * min(float(np.min(lo)), float(np.min(obs))) * 1e3
     ax.plot([bottom, top], [bottom, top], "k--", lw=0.8)
     ax.set_xlabel("replicated (posterior predictive median, 90 % band), mm")
     ax.set_ylabel("observed, mm")
@@ -203,7 +207,7 @@ def write_report(
         ]
         best, other = comparison["ranking"][:2]
         diff, dse = comparison["elpd_diff"][other], comparison["dse"][other]
-        verdict = "clearly" if diff > 2 * dse else "not clearly (within 2 standard errors)"
+        verdict = "clearly" if abs(diff) > 2 * dse else "not clearly (within 2 standard errors)"
         sections.append(
             (
                 "Model comparison: collapse laws (PSIS-LOO on the collapse brackets)",

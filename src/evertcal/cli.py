@@ -223,7 +223,9 @@ def _cmd_compare(args) -> int:
         print(f"{name:28} " + " ".join(f"{result[c][name]:9.3g}" for c in cols))
     best, other = result["ranking"][0], result["ranking"][1]
     diff, dse = result["elpd_diff"][other], result["dse"][other]
-    verdict = "clearly" if diff > 2 * dse else "not clearly (difference within 2 standard errors)"
+    verdict = (
+        "clearly" if abs(diff) > 2 * dse else "not clearly (difference within 2 standard errors)"
+    )
     print(f"\n{best} is {verdict} preferred over {other}.")
     return 0
 

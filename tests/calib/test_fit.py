@@ -105,7 +105,7 @@ def test_compare_ranks_the_collapse_laws(run_pair):
     result = fit.compare(run_pair)
     assert set(result["ranking"]) == {"load", "displacement"}
     assert result["elpd_diff"][result["ranking"][0]] == 0.0
-    assert result["elpd_diff"][result["ranking"][1]] >= 0.0
+    assert result["elpd_diff"][result["ranking"][1]] <= 0.0  # each run minus the best
     assert abs(sum(result["weight"].values()) - 1.0) < 1e-9
     assert all(np.isfinite(v) for v in result["dse"].values())
 
