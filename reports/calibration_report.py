@@ -147,10 +147,10 @@ def _ppc_plot(tree, ds, scene: str, path: Path) -> bool:
                 )
     top = max(float(np.max(hi)), float(np.max(obs))) * 1e3
     bottom = min(float(np.min(lo)), float(np.min(obs)), 0.0) * 1e3
-    if np.all(obs > 0) and np.all(lo > 0):  # tip deflections span decades near collapse
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        bottom = 0.8 * min(float(np.min(lo)), float(np.min(obs))) * 1e3
+    if top > 20 * max(float(np.median(np.abs(obs))) * 1e3, 1e-9):
+        # deflections near collapse span decades: linear below 5 mm, logarithmic above
+        ax.set_xscale("symlog", linthresh=5.0)
+        ax.set_yscale("symlog", linthresh=5.0)
     ax.plot([bottom, top], [bottom, top], "k--", lw=0.8)
     ax.set_xlabel("replicated (posterior predictive median, 90 % band), mm")
     ax.set_ylabel("observed, mm")
