@@ -22,7 +22,7 @@ Terms, each built only when its observables are present:
 
 Specimens
 ---------
-Each specimen has its own modulus, E_s = modulus[material] exp(sigma_E z_s),
+Each specimen has its own modulus, log E_s ~ Normal(log modulus[material], sigma_E),
 and its own collapse factor, log f_s = log collapse_factor[m, c] +
 collapse_scatter z'_s.
 
@@ -323,9 +323,17 @@ def build_model(data: ModelData, settings: Settings, functions=None):
         else:
             modulus = PRIORS["modulus"].pymc("modulus", dims="material")
         if settings.specimen_modulus:
+            # centred: every specimen's deflections pin its own modulus, so the
+            # non-centred form mixes worse (bundled data, 4 x 1000 draws: minimum bulk
+            # ESS 228 non-centred, 747 centred, at the same wall time)
             sigma_e = pm.HalfNormal("specimen_modulus_scatter", 0.15)
-            z_e = pm.Normal("specimen_modulus_z", 0.0, 1.0, dims="specimen")
-            e_s = modulus[data.spec_material] * pt.exp(sigma_e * z_e)
+            log_e = pm.Normal(
+                "specimen_log_modulus",
+                pt.log(modulus[data.spec_material]),
+                sigma_e,
+                dims="specimen",
+            )
+            e_s = pt.exp(log_e)
         else:
             e_s = modulus[data.spec_material]
         cf = PRIORS["collapse_factor"].pymc("collapse_factor", dims=("material", "construction"))

@@ -99,7 +99,62 @@ def _cmd_bench(args) -> int:
         _print_forward_bench(results)
         print(f"\nreport: {index}")
         return 0
+    if args.what == "calibrate":
+        from evertcal.calib import bench
+
+        progress = (lambda *a: None) if args.json else (lambda m: print(m, file=sys.stderr))
+        results = bench.run(quick=args.quick, progress=progress)
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / "bench_calibrate.json"
+        path.write_text(json.dumps(results, indent=1) + "\n")
+        if args.json:
+            print(json.dumps(results, indent=1))
+            return 0
+        _print_calibrate_bench(results)
+        print(f"\nresults: {path}")
+        return 0
     raise AssertionError(args.what)  # argparse restricts the choices
+
+
+def _print_calibrate_bench(results: dict) -> None:
+    def num(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
+    s = results["settings"]
+    print(
+        f"bundled default data: {s['rows']} rows, collapse law {s['model']['collapse_law']}"
+        + (" (quick: a subset, numbers mean nothing)" if results["quick"] else "")
+    )
+    head = ("run", "chains", "tune", "draws", "wall s", "sample s", "min ESS", "ESS/s", "div")
+    print(f"{head[0]:12} " + " ".join(f"{h:>8}" for h in head[1:]) + f" {'R-hat':>7} {'grads':>8}")
+    for name in ("fast_nutpie", "fast_pymc", "naive"):
+        r, cfg = results[name], s[name]
+        print(
+            f"{name:12} {r['chains']:8d} {cfg['tune']:8d} {r['draws']:8d} {r['wall_s']:8.1f} "
+            f"{r['sampling_s']:8.1f} {r['min_ess_bulk']:8.1f} {r['ess_per_s']:8.3g} "
+            f"{r['divergences']:8d} {num(r['max_r_hat'], '7.4f'):>7} {r['gradient_evals']:8d}"
+        )
+    g, ratios = results["gradient"], results["ratios"]
+    print(
+        f"\ndlogp per call: fast {g['fast_s'] * 1e6:.1f} us, naive {g['naive_s'] * 1e3:.1f} ms "
+        f"(max rel. difference {g['max_rel_diff']:.1e})"
+    )
+    print(f"gradient time naive / fast        {ratios['gradient_time']:10.4g}")
+    print(f"ESS/s fast (nutpie) / naive       {ratios['ess_per_s']:10.4g}  (short chain: noisy)")
+    print(f"ESS/s fast (PyMC NUTS) / naive    {ratios['ess_per_s_same_sampler']:10.4g}")
+    print(f"ESS/s fast / naive, projected     {ratios['ess_per_s_projected']:10.4g}")
+    print()
+    for c in results["checks"]:
+        print(
+            f"{c['name']:38} {c['value']:10.4g}  target {c['op']} {c['target']:g}  "
+            f"{'pass' if c['passed'] else 'FAIL'}"
+        )
+    m = results["machine"]
+    print(
+        f"\nload average (1 min) {m['loadavg_start'][0]:.2f} at start, "
+        f"{m['loadavg_end'][0]:.2f} at end, on {m['cpus']} CPUs"
+    )
 
 
 def _print_forward_bench(results: dict) -> None:
@@ -248,7 +303,7 @@ def _cmd_demo(args) -> int:
     ds = load_default()
     scenes = ", ".join(sorted(set(ds["scene"].values.astype(str).tolist())))
     print(f"      {ds.sizes['obs']} rows; scenes: {scenes}", file=sys.stderr)
-    draws, tune, chains = (300, 300, 2) if args.fast else (1000, 500, 4)
+    draws, tune, chains = (300, 300, 2) if args.fast else (1000, 1000, 4)
     runs = {}
     for law in COLLAPSE_LAWS:
         stage(2, f"calibrating under the {law} collapse law ({chains} chains x {draws} draws)")
@@ -287,12 +342,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_forward)
 
     p = sub.add_parser("bench", help="benchmarks with ratios against same-run baselines")
-    p.add_argument("what", choices=("forward",))
+    p.add_argument("what", choices=("forward", "calibrate"))
     p.add_argument(
         "--out", default="out/bench", help="directory for the report (default out/bench)"
     )
     p.add_argument("--quick", action="store_true", help="smaller sizes, for a quick look")
-    p.add_argument("--json", action="store_true", help="print the accuracy rows as JSON")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print JSON (forward: the accuracy rows; calibrate: all results)",
+    )
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("calibrate", help="Bayesian calibration of a measurement table")

@@ -87,11 +87,15 @@ def test_model_logp_equals_its_numpy_twin(ds):
         "sigma_marker",
         "collapse_scatter",
         "specimen_modulus_scatter",
-        "specimen_modulus_z",
+        "specimen_log_modulus",
         "collapse_loglik",
     )
-    E, f_s, cf, sigma, sigma_m, scatter, sig_e, z_e, ll = _values(model, names, point)
-    e_s = E[data.spec_material] * np.exp(sig_e * z_e)
+    E, f_s, cf, sigma, sigma_m, scatter, sig_e, log_e, ll = _values(model, names, point)
+    e_s = np.exp(log_e)
+    # the centred specimen moduli around their material's population value
+    logps = model.point_logps(point, round_vals=12)
+    spec_prior = stats.norm.logpdf(log_e, np.log(E[data.spec_material]), sig_e).sum()
+    np.testing.assert_allclose(logps["specimen_log_modulus"], spec_prior, rtol=1e-10)
     scale = 1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH)
     # tip term: h(xi / s) is the deflection at pressure p s (xi = Q L / (p R^3))
     t = data.tip
@@ -115,7 +119,6 @@ def test_model_logp_equals_its_numpy_twin(ds):
         e_s[m["spec"]],
     )
     marker = stats.norm.logpdf(m["y"], mu, sigma_m).sum()
-    logps = model.point_logps(point, round_vals=12)
     np.testing.assert_allclose(logps["tip"], tip, rtol=1e-10)
     np.testing.assert_allclose(logps["marker"], marker, rtol=1e-10)
     # the collapse bracket's log-likelihood under the population law
