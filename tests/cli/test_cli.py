@@ -108,3 +108,30 @@ def test_calibrate_and_compare_json(tmp_path, capsys):
     cmp = json.loads(capsys.readouterr().out)
     assert {"ranking", "elpd_diff", "dse", "weight"} <= set(cmp)
     assert set(cmp["ranking"]) == {"load", "displacement"}
+
+
+def test_python_dash_m_runs_the_same_command_line():
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-m", "evertcal", "--version"], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.startswith("evertcal ")
+
+
+@pytest.mark.slow
+def test_bench_forward_json_rows(tmp_path, capsys):
+    assert main(["bench", "forward", "--quick", "--json", "--out", str(tmp_path)]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    keys = {"method", "law", "max_rel_error", "median_rel_error", "seconds_per_eval"}
+    assert {(r["method"], r["law"]) for r in rows} == {
+        (m, law) for m in ("fast", "quad", "ode", "poly5") for law in ("comer", "seed-eq8")
+    }
+    for r in rows:
+        assert keys <= set(r)
+        assert r["seconds_per_eval"] > 0
+    fast = [r for r in rows if r["method"] == "fast"]
+    assert all(r["max_rel_error"] < 1e-12 for r in fast)
+    for name in ("index.html", "bench_forward.json", "forward_error_vs_time.png"):
+        assert (tmp_path / name).stat().st_size > 0
