@@ -46,12 +46,14 @@ KEY_PARAMETERS = (
     "specimen_modulus_scatter",
     "sigma",
     "sigma_marker",
+    "sigma_slope",
 )
 UNITS = {
     "modulus": "Pa",
     "displacement_threshold": "m",
     "sigma": "m",
     "sigma_marker": "m",
+    "sigma_slope": "rad",
 }
 THRESHOLDS = {"r_hat": 1.01, "ess_bulk": 400}
 NUTPIE_OPTIONS = {"adaptation": "low_rank"}

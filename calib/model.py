@@ -5,6 +5,9 @@ Terms, each built only when its observables are present:
 ``tip``
     Tip deflections of the sweep scenes (load, length, pressure): Normal
     around y = Q L^3 / (3 pi E_s t R^3) h(xi_L / s_s) with noise ``sigma[material]``.
+``slope``
+    Tip slopes, where a ``tip_slope`` column gives them: Normal around
+    Q L^2 / (2 pi E_s t R^3) g(xi_L / s_s) with noise ``sigma_slope``.
 ``marker``
     Marker deflections of the profile scene (known load) and of the obstacle
     scene (unknown load: one latent root variable per imposed displacement,
@@ -100,6 +103,7 @@ class ModelData:
     spec_construction: np.ndarray
     tensile: np.ndarray  # per material, NaN where unknown
     tip: dict = field(default_factory=dict)
+    slope: dict = field(default_factory=dict)
     profile: dict = field(default_factory=dict)
     obstacle: dict = field(default_factory=dict)
     collapse: dict = field(default_factory=dict)
@@ -114,6 +118,7 @@ class ModelData:
         }
         for name, term in (
             ("tip", self.tip),
+            ("slope", self.slope),
             ("marker", self.profile),
             ("collapse", self.collapse),
         ):
@@ -178,6 +183,19 @@ def prepare(ds: xr.Dataset) -> ModelData:
             **_conditions(ds, tip),
         }
         used[tip] = True
+
+    if "tip_slope" in ds:
+        slope = ds["tip_slope"].values
+        rows = np.flatnonzero(~collapsed & np.isfinite(slope) & np.isfinite(ds["load"].values))
+        if rows.size:
+            data.slope = {
+                "n": rows.size,
+                "obs": rows,
+                "spec": obs_spec[rows],
+                "y": slope[rows],
+                **_conditions(ds, rows),
+            }
+            used[rows] = True
 
     pos, defl = ds["position"].values, ds["deflection"].values
     markers = np.isfinite(pos) & np.isfinite(defl) & ~collapsed
@@ -360,6 +378,26 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 dims="tip_obs",
             )
 
+        if data.slope:
+            d = data.slope
+            zeta = pt.minimum(
+                d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3) / scale_s[d["spec"]],
+                XI_CAP,
+            )
+            pref = (
+                d["load"]
+                * d["length"] ** 2
+                / (2 * np.pi * e_s[d["spec"]] * d["thickness"] * d["radius"] ** 3)
+            )
+            sigma_t = PRIORS["sigma_slope"].pymc("sigma_slope")
+            pm.Normal(
+                "slope",
+                mu=pref * slope_factor(zeta, law),
+                sigma=sigma_t,
+                observed=d["y"],
+                dims="slope_obs",
+            )
+
         if data.profile or data.obstacle:
             sigma_m = PRIORS["sigma_marker"].pymc("sigma_marker")
 
@@ -434,9 +472,10 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 thr = PRIORS["displacement_threshold"].pymc(
                     "displacement_threshold", dims=("material", "construction")
                 )
-                thr_scatter = PRIORS["collapse_scatter"].pymc(
-                    "threshold_scatter", dims=("material", "construction")
-                )
+                # one scatter for all groups: a group that collapses only at the hinge
+                # (straight tubes) says nothing about its own, and alone would form a
+                # funnel with its threshold
+                thr_scatter = PRIORS["collapse_scatter"].pymc("threshold_scatter")
                 ends = []
                 for end, present in (("held", c["has_lo"]), ("collapsed", c["has_hi"])):
                     cond = (
@@ -452,7 +491,7 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 # (a pressure sweep), and a collapse between them is then still possible
                 lo_end = ends[0] * np.exp(-THRESHOLD_RESOLUTION)
                 hi_end = ends[1] * np.exp(THRESHOLD_RESOLUTION)
-                loglik = interval_logp(lo_end, hi_end, thr[group], thr_scatter[group])
+                loglik = interval_logp(lo_end, hi_end, thr[group], thr_scatter)
                 pm.Potential("collapse", loglik.sum())
             pm.Deterministic("collapse_loglik", loglik, dims="collapse_obs")
     return model

@@ -84,4 +84,5 @@ PRIORS = {
     ),
     "sigma": HalfNormal(0.005, "m", "tip-deflection noise per material (plus model error)"),
     "sigma_marker": HalfNormal(0.003, "m", "marker-tracking noise of profile deflections"),
+    "sigma_slope": HalfNormal(0.03, "rad", "tip-slope noise (the seed's slope errors: 0.01-0.02)"),
 }

@@ -25,6 +25,7 @@ column                    kind            meaning
                                           on ``obstacle`` rows the imposed one
 ``position_<unit>``       length          marker distance from the tip (0 <= x <= L)
 ``deflection_<unit>``     length          marker deflection, positive down
+``tip_slope_<unit>``      angle           tip slope -dy/dx at the tip (rad, deg), optional
 ``collapsed``             0/1, true/false the tube collapsed (buckled) at this step
 ========================  ==============  ===========================================
 
@@ -134,6 +135,7 @@ QUANTITIES = {
         Quantity("tip_deflection", "[length]", "m", None, False, "tip deflection (down +)"),
         Quantity("position", "[length]", "m", 0.0, False, "marker distance from the tip x"),
         Quantity("deflection", "[length]", "m", None, False, "marker deflection y(x) (down +)"),
+        Quantity("tip_slope", "[]", "rad", None, False, "tip slope -dy/dx at x = 0 (down +)"),
     )
 }
 """The physical columns of a measurement table, by prefix."""

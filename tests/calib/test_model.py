@@ -133,3 +133,33 @@ def test_model_logp_equals_its_numpy_twin(ds):
     lo[c["spec"]], hi[c["spec"]] = c["lo"], c["hi"]
     assert np.all((f_s > lo) & (f_s <= hi))
     assert UNBOUNDED_STEP > 0
+
+
+def test_tip_slope_term_equals_its_numpy_twin(ds):
+    # a profile subset with a tip-slope column: one slope per step, at the tip marker
+    sub = _subset(ds, ["profile"])
+    at_tip = (sub["position"].values == 0) & ~sub["collapsed"].values
+    slope = np.where(at_tip, 0.05, np.nan)
+    sub = sub.assign(tip_slope=("obs", slope))
+    data = prepare(sub)
+    assert data.slope["n"] == int(at_tip.sum())
+    model = build_model(data, Settings())
+    point = model.initial_point()
+    names = ("specimen_collapse_factor", "specimen_log_modulus", "sigma_slope")
+    f_s, log_e, sigma_t = _values(model, names, point)
+    scale = 1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH)
+    d = data.slope
+    mu = forward.tip_slope(
+        d["load"],
+        d["length"],
+        d["pressure"] * scale[d["spec"]],
+        d["radius"],
+        d["thickness"],
+        np.exp(log_e)[d["spec"]],
+    )
+    want = stats.norm.logpdf(d["y"], mu, sigma_t).sum()
+    np.testing.assert_allclose(model.point_logps(point, round_vals=12)["slope"], want, rtol=1e-10)
+
+
+def test_no_slope_term_without_a_slope_column(ds):
+    assert "slope" not in build_model(prepare(ds), Settings()).named_vars
