@@ -467,7 +467,8 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             if settings.collapse_law == "load":
                 # the bracket itself constrains f_s (above); its marginal probability under
                 # the population law is what a new specimen's collapse is predicted with
-                loglik = interval_logp(c["lo"], c["hi"], cf[group], cf_scatter)
+                a, b, median, scatter = c["lo"], c["hi"], cf[group], cf_scatter
+                loglik = interval_logp(a, b, median, scatter)
             else:
                 thr = PRIORS["displacement_threshold"].pymc(
                     "displacement_threshold", dims=("material", "construction")
@@ -489,9 +490,16 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                     ends.append(pt.switch(present, y, 1e-12 if end == "held" else 1e3))
                 # widened by THRESHOLD_RESOLUTION: two steps below wrinkling deflect alike
                 # (a pressure sweep), and a collapse between them is then still possible
-                lo_end = ends[0] * np.exp(-THRESHOLD_RESOLUTION)
-                hi_end = ends[1] * np.exp(THRESHOLD_RESOLUTION)
-                loglik = interval_logp(lo_end, hi_end, thr[group], thr_scatter)
+                a = ends[0] * np.exp(-THRESHOLD_RESOLUTION)
+                b = ends[1] * np.exp(THRESHOLD_RESOLUTION)
+                median, scatter = thr[group], thr_scatter
+                loglik = interval_logp(a, b, median, scatter)
                 pm.Potential("collapse", loglik.sum())
             pm.Deterministic("collapse_loglik", loglik, dims="collapse_obs")
+            # the population law's CDF at the bracket's ends: a randomised PIT of each
+            # collapse lies uniformly between them, and is uniform if the law is calibrated
+            for name, end in (("collapse_cdf_lo", a), ("collapse_cdf_hi", b)):
+                pm.Deterministic(
+                    name, pt.exp(interval_logp(0.0, end, median, scatter)), dims="collapse_obs"
+                )
     return model

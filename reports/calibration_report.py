@@ -166,6 +166,46 @@ def _ppc_plot(tree, ds, scene: str, path: Path) -> bool:
     return True
 
 
+def _ppc_section(runs: dict, out: Path) -> str:
+    """Coverage of the deflection terms and the collapse PIT, per run."""
+    from evertcal.calib import ppc
+
+    plt = _mpl()
+    rows, figs = [], []
+    for law, tree in runs.items():
+        for var, row in ppc.deflection_coverage(tree).items():
+            rows.append(
+                [law, var, row["n"], f"{row['coverage50']:.2f}", f"{row['coverage90']:.2f}"]
+            )
+        try:
+            pit = ppc.collapse_pit(tree)
+        except ValueError:
+            continue
+        fig, ax = plt.subplots(figsize=(4.4, 3.6))
+        u = np.sort(pit["pit"])
+        n = u.size
+        q = (np.arange(1, n + 1) - 0.5) / n
+        band = 1.36 / np.sqrt(n)  # 95 % Kolmogorov-Smirnov band
+        ax.fill_between(q, q - band, q + band, color="0.85", label="95 % band")
+        ax.plot(q, u, "o-", ms=3, label="collapse PIT")
+        ax.plot([0, 1], [0, 1], "k--", lw=0.8)
+        ax.set_xlabel("uniform quantile")
+        ax.set_ylabel("sorted PIT")
+        ax.set_title(f"{law} law: KS p = {pit['ks_pvalue']:.2f}")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / f"collapse_pit_{law}.png", dpi=100)
+        plt.close(fig)
+        figs.append(f'<img src="collapse_pit_{law}.png" alt="collapse PIT, {law} law">')
+    text = table(["law", "term", "n", "50 % coverage", "90 % coverage"], rows, left=2)
+    text += (
+        '<p class="note">Coverage: the share of observations inside their 50 % and 90 % '
+        "posterior predictive intervals. Collapse calibration: the randomised PIT of each "
+        "collapse bracket under the population law should follow the diagonal.</p>"
+    )
+    return text + "".join(figs)
+
+
 def write_report(
     out: Path,
     runs: dict,
@@ -231,6 +271,7 @@ def write_report(
                 )
         if figs:
             sections.append((_SCENE_TITLES[scene], "".join(figs)))
+    sections.append(("Posterior predictive checks", _ppc_section(runs, out)))
     diag_rows = []
     for n, t in runs.items():
         d = fit.diagnostics(t)

@@ -173,3 +173,20 @@ def test_calibrate_rejects_bad_arguments(ds, kwargs, match):
 def test_compare_needs_two_runs():
     with pytest.raises(ValueError, match="at least two runs"):
         fit.compare({"a": None})
+
+
+@pytest.mark.slow
+def test_posterior_predictive_checks(run_load):
+    from evertcal.calib import ppc
+
+    cov = ppc.deflection_coverage(run_load)
+    assert set(cov) == {"tip", "marker", "obstacle_marker"}
+    for row in cov.values():
+        # binomial bounds: a calibrated model's coverage within 3 sd of nominal
+        for prob in (0.5, 0.9):
+            sd = np.sqrt(prob * (1 - prob) / row["n"])
+            assert abs(row[f"coverage{int(prob * 100)}"] - prob) < 3 * sd + 0.02
+    pit = ppc.collapse_pit(run_load)
+    assert np.all((0 <= pit["lo"]) & (pit["lo"] <= pit["hi"]) & (pit["hi"] <= 1))
+    assert np.all((pit["lo"] <= pit["pit"]) & (pit["pit"] <= pit["hi"]))
+    assert 0 <= pit["ks_pvalue"] <= 1
