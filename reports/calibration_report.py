@@ -177,33 +177,39 @@ def _ppc_section(runs: dict, out: Path) -> str:
             rows.append(
                 [law, var, row["n"], f"{row['coverage50']:.2f}", f"{row['coverage90']:.2f}"]
             )
-        try:
-            pit = ppc.collapse_pit(tree)
-        except ValueError:
-            continue
-        fig, ax = plt.subplots(figsize=(4.4, 3.6))
-        u = np.sort(pit["pit"])
-        n = u.size
-        q = (np.arange(1, n + 1) - 0.5) / n
-        band = 1.36 / np.sqrt(n)  # 95 % Kolmogorov-Smirnov band
-        ax.fill_between(q, q - band, q + band, color="0.85", label="95 % band")
-        ax.plot(q, u, "o-", ms=3, label="collapse PIT")
-        ax.plot([0, 1], [0, 1], "k--", lw=0.8)
-        ax.set_xlabel("uniform quantile")
-        ax.set_ylabel("sorted PIT")
-        ax.set_title(f"{law} law: KS p = {pit['ks_pvalue']:.2f}")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(out / f"collapse_pit_{law}.png", dpi=100)
-        plt.close(fig)
-        figs.append(f'<img src="collapse_pit_{law}.png" alt="collapse PIT, {law} law">')
+        for label, get in (("collapse", ppc.collapse_pit), ("tip", ppc.held_out_pit)):
+            try:
+                pit = get(tree)
+            except ValueError:
+                continue
+            figs.append(_pit_plot(plt, pit, law, label, out))
     text = table(["law", "term", "n", "50 % coverage", "90 % coverage"], rows, left=2)
     text += (
         '<p class="note">Coverage: the share of observations inside their 50 % and 90 % '
-        "posterior predictive intervals. Collapse calibration: the randomised PIT of each "
-        "collapse bracket under the population law should follow the diagonal.</p>"
+        "posterior predictive intervals. Calibration: the randomised PIT of each collapse "
+        "bracket under the population law, and the LOO-PIT of each tip deflection (the step "
+        "held out), should follow the diagonal.</p>"
     )
     return text + "".join(figs)
+
+
+def _pit_plot(plt, pit: dict, law: str, label: str, out: Path) -> str:
+    """Sorted PIT values against uniform quantiles, with a 95 % Kolmogorov-Smirnov band."""
+    fig, ax = plt.subplots(figsize=(4.4, 3.6))
+    u = np.sort(pit["pit"])
+    q = (np.arange(1, u.size + 1) - 0.5) / u.size
+    band = 1.36 / np.sqrt(u.size)
+    ax.fill_between(q, q - band, q + band, color="0.85", label="95 % band")
+    ax.plot(q, u, "o-", ms=3, label=f"{label} PIT")
+    ax.plot([0, 1], [0, 1], "k--", lw=0.8)
+    ax.set_xlabel("uniform quantile")
+    ax.set_ylabel("sorted PIT")
+    ax.set_title(f"{law} law, {label}: KS p = {pit['ks_pvalue']:.2f}")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / f"{label}_pit_{law}.png", dpi=100)
+    plt.close(fig)
+    return f'<img src="{label}_pit_{law}.png" alt="{label} PIT, {law} law">'
 
 
 def write_report(

@@ -190,3 +190,8 @@ def test_posterior_predictive_checks(run_load):
     assert np.all((0 <= pit["lo"]) & (pit["lo"] <= pit["hi"]) & (pit["hi"] <= 1))
     assert np.all((pit["lo"] <= pit["pit"]) & (pit["pit"] <= pit["hi"]))
     assert 0 <= pit["ks_pvalue"] <= 1
+    held = ppc.held_out_pit(run_load, "tip")
+    assert held["pit"].shape == (run_load["observed_data"]["tip"].size,)
+    assert np.all((held["pit"] >= 0) & (held["pit"] <= 1))
+    # the generator's noise is the model's: the held-out PIT is uniform (0.1 % level)
+    assert held["ks_pvalue"] > 1e-3
