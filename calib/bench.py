@@ -39,14 +39,25 @@ divides it by the wall time (compilation included). Ratios:
 
 Tuning length
 -------------
-nutpie adapts its step size and a diagonal mass matrix from gradients in
-windows, and reaches its final adaptation in a few hundred steps on this
-model: 300 and 500 tuning steps both gave R-hat <= 1.006, no divergences and a
-bulk ESS of 750-950 in 4000 draws on this dataset. ``TUNE = 500`` keeps a
-margin on R-hat and divergences for about 12 % more gradient evaluations than
-300 (tuning trajectories are as long as the draws'). Four chains because
-R-hat needs several and the machine has two cores (nutpie runs chains on
-threads).
+The fast run samples as ``evertcal calibrate`` does: nutpie with its low-rank
+mass-matrix adaptation (:data:`evertcal.calib.fit.NUTPIE_OPTIONS`). Measured on
+this dataset (4 chains x 1000 draws, two seeds each): with 200 or 300 tuning
+steps the adaptation is not finished and the draws still take trees of depth
+about 6 (60-130 leapfrog steps), so the run is slower (40-80 s) even though
+R-hat (<= 1.007) and divergences (0) pass; from 400 steps on every draw takes
+15 steps (depth 4), and the wall time grows by about 1.5 s per 100 more tuning
+steps (400: 26-31 s, 500: 27-33 s, 700: 33-34 s, 1000: 39 s, under a load of
+about 2 on 2 cores). ``TUNE = 500`` is 100 steps clear of that edge. Four
+chains because R-hat needs several and nutpie runs them on threads over the
+two cores.
+
+Gradient evaluations
+--------------------
+``gradient_evals`` counts the leapfrog steps of the kept draws
+(``n_steps``); ``gradient_evals_warmup`` those of the warm-up where the sampler
+reports them (PyMC; ``pm.sample`` drops nutpie's warm-up statistics, so it is
+``None`` there). The projected ratio uses the draws' count only, which
+undercounts the fast run's work and so only lowers that ratio.
 """
 
 from __future__ import annotations
@@ -182,11 +193,10 @@ def _diagnostics(tree, wall: float) -> dict:
         rhat_by = {v: None for v in names}
     min_ess = min(ess_by.values())
     sampling = float(post.attrs["sampling_time"])
-    steps = 0
-    for group in ("sample_stats", "warmup_sample_stats"):
-        if group in tree.children and "n_steps" in tree[group]:
-            steps += int(np.asarray(tree[group]["n_steps"].values).sum())
     stats = tree["sample_stats"]
+    steps = int(stats["n_steps"].values.sum())
+    warm = tree["warmup_sample_stats"] if "warmup_sample_stats" in tree.children else None
+    steps_warmup = int(warm["n_steps"].values.sum()) if warm is not None else None
     depth = stats["depth"] if "depth" in stats else stats["tree_depth"]
     return {
         "wall_s": wall,
@@ -201,6 +211,7 @@ def _diagnostics(tree, wall: float) -> dict:
         "max_r_hat": None if post.sizes["chain"] == 1 else max(rhat_by.values()),
         "r_hat": rhat_by,
         "gradient_evals": steps,
+        "gradient_evals_warmup": steps_warmup,
         "mean_tree_depth": float(depth.values.mean()),
         "draws": int(post.sizes["draw"]),
         "chains": int(post.sizes["chain"]),

@@ -14,18 +14,25 @@ like, and what :mod:`evertcal.calib.ops` is measured against
 
 Neither Op has a numba implementation. Under PyTensor's default numba linker
 they would run in numba's object mode, with a warning; the benchmark compiles
-the naive model with the C linker instead (``pm.sample(backend="c")``,
+the naive model with the C linker instead (:data:`NAIVE_MODE`, passed as
+``pm.sample(compile_kwargs={"mode": NAIVE_MODE})`` and
 ``model.compile_dlogp(mode=NAIVE_MODE)``), where ``perform`` is called
-directly and nothing warns.
+directly. The one warning of that linker on this install (no BLAS found,
+though nothing here uses BLAS) is silenced by :func:`quiet_c_backend`.
 
 Finite-difference step
 ----------------------
-The step is relative, ``h = REL_STEP * |xi|`` (1e-6), and shrunk to
-``(pi - |xi|) / 4`` near collapse so that ``xi + h`` never crosses pi (where
-h = inf). Below the wrinkling onset both ends are 1 and the difference is 0,
-as is the exact derivative. The truncation error is O(h^2); the quadrature's
-own relative error (~1e-13) divided by the relative step makes ~1e-7 of
-noise, which is what a finite difference of a numerical integral costs.
+The step is relative, ``s = REL_STEP * |xi|`` (1e-6), and shrunk to
+``NEAR_COLLAPSE_STEP * (pi - |xi|)`` (1e-4) near collapse, where h grows like
+(pi - xi)^(-1/2). So ``xi + s`` never crosses pi (where h = inf), and the
+truncation error, about (s / (pi - xi))^2, stays near 1e-8 instead of growing
+to 1e-3 within 1e-4 of pi; at the model's cap pi (1 - 1e-9) the step nears
+float64's resolution of xi and the error is again ~1e-3. Below the wrinkling
+onset both ends are 1 and the difference is 0, as is the exact derivative.
+Elsewhere the error is mostly the quadrature's own (~1e-14 relative) divided
+by the relative step: 1e-11 to 1e-8, up to ~1e-7 just above pi/2 (measured
+against the closed form). That is what a finite difference of a numerical
+integral costs.
 
 NaN in gives NaN out, and |xi| >= pi gives +inf (value) and +-inf
 (derivative), like the fast Ops.
@@ -49,6 +56,7 @@ from .ops import QUANTITIES, _as_float64_tensor, _check_quantity
 
 __all__ = [
     "NAIVE_MODE",
+    "NEAR_COLLAPSE_STEP",
     "REL_STEP",
     "NaiveDerivativeOp",
     "NaiveUniversalOp",
@@ -60,6 +68,9 @@ __all__ = [
 
 REL_STEP = 1e-6
 """Relative step of the central finite difference."""
+
+NEAR_COLLAPSE_STEP = 1e-4
+"""Largest step as a fraction of the distance to collapse, pi - |xi|."""
 
 NAIVE_MODE = Mode(linker="cvm")
 """The compile mode for graphs with the naive Ops: C virtual machine, no numba object mode."""
@@ -87,7 +98,7 @@ def naive_derivative(xi, law: str = "comer", quantity: str = "h", rel_step: floa
     mid = (a > _HALF_PI) & (a < math.pi)
     if mid.any():
         am = a[mid]
-        h = np.minimum(rel_step * am, 0.25 * (math.pi - am))
+        h = np.minimum(rel_step * am, NEAR_COLLAPSE_STEP * (math.pi - am))
         hi = naive_value(am + h, law, quantity)
         lo = naive_value(np.maximum(am - h, 0.0), law, quantity)
         out[mid] = (hi - lo) / (2.0 * h)
