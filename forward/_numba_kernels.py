@@ -17,7 +17,7 @@ import numpy as np
 
 from .universal import DEGREE, NPIECES, PI_HI, PI_LO, U_SCALE, V_SCALE, XI_SPLIT
 
-__all__ = ["tip", "universal"]
+__all__ = ["inverse", "tip", "universal"]
 
 _HALF_PI = 0.5 * PI_HI
 _LO = PI_LO
@@ -57,7 +57,9 @@ def _eval(a, coef, mode, below, beyond):
         f = acc * (iw * iw * iw)
     else:  # value = pi - v * table (the wrinkle angle)
         f = PI_HI - acc * w
-    r = f if near else acc
+    # h, g and pi c are >= 1 and theta0 >= 0 (their values below wrinkling): the bound
+    # removes a 1-ulp dip of the table at onset and keeps every function monotone there
+    r = max(f if near else acc, below)
     r = below if a <= _HALF_PI else r
     return beyond if a >= PI_HI else r
 
@@ -132,6 +134,55 @@ _tip_kernel = numba.njit(parallel=True, **_opts)(_tip_kernel_py)
 _tip_kernel_serial = _serial(_tip_kernel_py)
 _tip_kernel_contiguous = numba.njit(parallel=True, **_opts)(_tip_kernel_contiguous_py)
 _tip_kernel_contiguous_serial = _serial(_tip_kernel_contiguous_py)
+
+
+def _inverse_kernel_py(
+    y, L, p, R, t, E, sy, sL, sp, sR, st, sE, onset, collapse, r1, w0, w1, f_split, out
+):
+    # Q from a tip deflection: F = 3 pi E t y / (p L^2) = xi h(xi), xi from the inverse
+    # tables (onset side in r = sqrt(F - pi/2), collapse side in w = 1 / F), Q = xi p R^3 / L
+    for j in numba.prange(out.shape[0]):
+        yv = y[j * sy]
+        lv = L[j * sL]
+        pv = p[j * sp]
+        rv = R[j * sR]
+        f = 3.0 * math.pi * (E[j * sE] / pv) * t[j * st] * (yv / lv) / lv
+        a = abs(f)
+        big = not a < 1e300  # infinite deflection (or overflow): the load saturates
+        ae = 1e300 if big else a
+        r = math.sqrt(max(ae - _HALF_PI, 0.0))
+        s = min(r * (_NP / r1), float(_NP))  # clamped before int(): no overflow for huge F
+        i = min(int(s), _NP - 1)
+        tt = 2.0 * (s - i) - 1.0
+        u = onset[_DEG, i]
+        for k in range(_DEG - 1, -1, -1):
+            u = u * tt + onset[k, i]
+        w = min(max(1.0 / max(ae, 1e-300), w0), w1)
+        s2 = min((w - w0) * (_NP / (w1 - w0)), float(_NP))
+        i2 = min(int(s2), _NP - 1)
+        t2 = 2.0 * (s2 - i2) - 1.0
+        v = collapse[_DEG, i2]
+        for k in range(_DEG - 1, -1, -1):
+            v = v * t2 + collapse[k, i2]
+        xi = _HALF_PI + u * u if ae < f_split else (PI_HI - v * v) + _LO
+        xi = ae if ae <= _HALF_PI else xi
+        xi = PI_HI if (big or ae * w0 >= 1.0) else xi
+        out[j] = math.copysign(xi, f) * (pv / lv) * rv * rv * rv
+
+
+_inverse_kernel = numba.njit(parallel=True, **_opts)(_inverse_kernel_py)
+_inverse_kernel_serial = _serial(_inverse_kernel_py)
+
+
+def inverse(y, L, p, R, t, E, onset, collapse, r1, w0, w1, f_split) -> np.ndarray:
+    """Load from tip deflection over broadcast SI inputs (see :mod:`.inverse`)."""
+    if onset.shape[0] != _DEG + 1 or collapse.shape[0] != _DEG + 1:
+        raise ValueError("inverse tables must have the forward tables' degree")
+    flats, strides, shape = flat_broadcast(y, L, p, R, t, E)
+    out = np.empty(math.prod(shape))
+    kernel = _inverse_kernel if out.size >= PARALLEL_MIN else _inverse_kernel_serial
+    kernel(*flats, *strides, onset, collapse, r1, w0, w1, f_split, out)
+    return out.reshape(shape)
 
 
 def flat_broadcast(*arrays: np.ndarray):

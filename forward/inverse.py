@@ -20,6 +20,7 @@ from functools import cache
 import numpy as np
 from numpy.polynomial import chebyshev
 
+from . import universal as _universal_module
 from ._validate import as_float, check_law, positive
 from .universal import (
     NPIECES,
@@ -169,6 +170,10 @@ def load_from_tip_deflection(
     R = positive("radius", radius, "m")
     t = positive("thickness", thickness, "m")
     E = positive("modulus", modulus, "Pa")
+    kernels = _universal_module._numba  # None when numba is absent or disabled
+    if kernels is not None:
+        onset, collapse, (_, r1), (w0, w1), f_split = _tables(law)
+        return kernels.inverse(y, L, p, R, t, E, onset, collapse, r1, w0, w1, f_split)
     with np.errstate(invalid="ignore"):
         F = np.where(np.isinf(y), y, 3.0 * np.pi * (E / p) * t * (y / L) / L)
     xi = xi_from_deflection_factor(F, law)

@@ -119,8 +119,9 @@ def _universal_numpy(xi: np.ndarray, law: int, q: int) -> np.ndarray:
             acc = acc * t + coef[k, col]
         mode = _mode(law, q)
         f = (acc / w, acc, acc / w**3, PI_HI - acc * w)[mode]
-    r = np.where(near, f, acc)
-    r = np.where(a <= WRINKLE_XI, 0.0 if q == ANG else 1.0, r)
+    below = 0.0 if q == ANG else 1.0
+    r = np.maximum(np.where(near, f, acc), below)  # as in the kernel: no 1-ulp dip at onset
+    r = np.where(a <= WRINKLE_XI, below, r)
     return np.where(a >= COLLAPSE_XI, np.pi if q == ANG else np.inf, r)
 
 

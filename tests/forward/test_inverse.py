@@ -137,3 +137,25 @@ def test_round_trip_property(length, p, r, t, e, fraction, law):
     y = tip_deflection(q, length, p, r, t, e, law=law)
     back = load_from_tip_deflection(y, length, p, r, t, e, law=law)
     assert abs(back / q - 1) <= ROUND_TRIP
+
+
+@pytest.mark.parametrize("law", ["comer", "seed-eq8"])
+@pytest.mark.parametrize("numba_path", [True, False])
+def test_round_trip_dense_across_the_table_split(law, numba_path, monkeypatch):
+    # 2e5 random loads over (0, Q_max), plus a dense band around xi = 3 pi / 4, where the
+    # inverse switches from its onset table to its collapse table: both paths to 1e-10
+    from evertcal.forward import universal
+
+    from evertcal import forward
+
+    if not numba_path:
+        monkeypatch.setattr(universal, "_numba", None)
+    rng = np.random.default_rng(11)
+    frac = np.concatenate(
+        [rng.uniform(1e-6, 1 - 1e-9, 200_000), 0.75 + np.linspace(-1e-6, 1e-6, 2001)]
+    )
+    L, p, R, t, E = 0.357, 10.34e3, 0.0127, 50.8e-6, 227e6
+    q = frac * forward.collapse_load(L, p, R)
+    y = forward.tip_deflection(q, L, p, R, t, E, law=law)
+    back = forward.load_from_tip_deflection(y, L, p, R, t, E, law=law)
+    assert np.max(np.abs(back / q - 1)) < 1e-10
