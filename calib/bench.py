@@ -18,9 +18,16 @@ scenes, both materials, both constructions) under the ``load`` collapse law:
     The same model with the universal functions replaced by the naive Ops of
     :mod:`evertcal.calib.naive` (scipy quadrature per element, central finite
     differences for the gradient), compiled with the C linker and sampled by
-    PyMC's NUTS: one chain, ``NAIVE_TUNE`` + ``NAIVE_DRAWS`` iterations,
-    because every gradient costs a fraction of a second. The ESS of so short
-    a chain (and one so briefly tuned) is a noisy estimate.
+    PyMC's NUTS: one chain of ``NAIVE_DRAWS`` draws. Every gradient costs about
+    0.2 s, so it cannot tune itself: tuning PyMC's NUTS takes hundreds of
+    iterations of about a hundred gradients each (a first attempt with its
+    own 30 + 30 iterations was still running after half an hour). It is given the
+    ``fast_pymc`` run's adaptation instead, with no tuning of its own: that
+    run's diagonal mass matrix (the posterior variance of each unconstrained
+    coordinate), final step size, and last draw as the start. That is
+    generous to the baseline (its tuning is free and its chain starts in the
+    typical set), so the ratios are conservative. The ESS of so short a chain
+    is a noisy estimate, which is why the gradient ratio is also reported.
 ``gradient``
     The robust number: ``model.compile_dlogp()`` of each model, timed over
     many calls at the same point (the last draw of the first nutpie chain).
@@ -87,24 +94,23 @@ ESS_PARAMETERS = (
 
 SEED = 20240611
 TUNE = 500
-NAIVE_TUNE = 30
-NAIVE_DRAWS = 30
+NAIVE_DRAWS = 20
 
 FULL = {
     "fast_nutpie": {"chains": 4, "draws": 1000, "tune": TUNE},
     "fast_pymc": {"chains": 4, "draws": 1000, "tune": TUNE},
-    "naive": {"chains": 1, "draws": NAIVE_DRAWS, "tune": NAIVE_TUNE},
+    "naive": {"chains": 1, "draws": NAIVE_DRAWS, "tune": 0},
     "gradient_calls": {"fast": 2000, "naive": 5},
     "subset": None,
 }
 """Settings of the full benchmark."""
 
 # A few specimens (every term of the model is present) and a few iterations; the
-# naive sampler's trees are capped so that its first, untuned trajectories stay short.
+# naive sampler's trees are capped so that its trajectories stay short.
 QUICK = {
     "fast_nutpie": {"chains": 2, "draws": 60, "tune": 60},
     "fast_pymc": {"chains": 2, "draws": 30, "tune": 30},
-    "naive": {"chains": 1, "draws": 12, "tune": 6, "max_treedepth": 2},
+    "naive": {"chains": 1, "draws": 10, "tune": 0, "max_treedepth": 3},
     "gradient_calls": {"fast": 50, "naive": 1},
     "subset": (
         "LDPE-everted-load-1",
@@ -218,14 +224,20 @@ def _diagnostics(tree, wall: float) -> dict:
     }
 
 
-def _sample(data, settings, functions, sampler: str, spec: dict, seed: int, mode=None):
-    """Build the model and sample it; returns (tree, diagnostics, model)."""
+def _sample(data, settings, functions, sampler: str, spec: dict, seed: int, mode=None, warm=None):
+    """Build the model and sample it; returns (tree, diagnostics, model).
+
+    ``warm`` (PyMC only): ``{"scaling", "step_size", "initvals"}`` from :func:`_warm_start`,
+    a fixed diagonal mass matrix, step size and starting point instead of tuning.
+    """
     import pymc as pm
 
     kwargs: dict = {}
     if sampler == "pymc":
         kwargs["cores"] = 1
         kwargs["discard_tuned_samples"] = False  # keep the warm-up stats: gradient count
+        # the unconstrained draws too: a later run's mass matrix is estimated from them
+        kwargs["idata_kwargs"] = {"include_transformed": True}
     elif sampler == "nutpie":
         kwargs["nuts"] = NUTPIE_OPTIONS  # as evertcal calibrate samples
     if mode is not None:
@@ -233,13 +245,19 @@ def _sample(data, settings, functions, sampler: str, spec: dict, seed: int, mode
     t0 = time.perf_counter()
     with _quiet():
         model = build_model(data, settings, functions=functions)
+        step = {}
         if "max_treedepth" in spec:
-            depth = spec["max_treedepth"]
+            step.update(max_treedepth=spec["max_treedepth"])
+            step.update(early_max_treedepth=spec["max_treedepth"])
+        if warm is not None:
+            n = warm["scaling"].size
+            step.update(scaling=warm["scaling"], is_cov=True)
+            step.update(step_scale=warm["step_size"] * n**0.25)  # step = scale / n^(1/4)
+            kwargs["initvals"] = warm["initvals"]
+        if step:
             with model:
                 kwargs["step"] = pm.NUTS(
-                    max_treedepth=depth,
-                    early_max_treedepth=depth,
-                    **kwargs.get("compile_kwargs", {}),
+                    vars=model.value_vars, **step, **kwargs.get("compile_kwargs", {})
                 )
         tree = pm.sample(
             model=model,
@@ -258,6 +276,30 @@ def _sample(data, settings, functions, sampler: str, spec: dict, seed: int, mode
         if group in tree.children:
             del tree[group]
     return tree, _diagnostics(tree, wall), model
+
+
+def _warm_start(model, tree) -> dict:
+    """The adapted state of a PyMC run, for another run of the same model without tuning.
+
+    ``scaling``: the posterior variance of each unconstrained coordinate, in the
+    order of ``model.value_vars`` (a diagonal mass matrix, as PyMC adapts);
+    ``step_size``: the mean over chains of the final step size; ``initvals``: the
+    last draw of the first chain.
+    """
+    post = tree["posterior"]
+    var = []
+    for vv in model.value_vars:
+        draws = post[vv.name] if vv.name in post else post[model.values_to_rvs[vv].name]
+        var.append(np.ravel(draws.var(dim=("chain", "draw")).values))
+    step = tree["sample_stats"]["step_size"].isel(draw=-1).values
+    initvals = {
+        rv.name: np.asarray(post[rv.name].isel(chain=0, draw=-1).values) for rv in model.free_RVs
+    }
+    return {
+        "scaling": np.concatenate(var).astype(float),
+        "step_size": float(np.mean(step)),
+        "initvals": initvals,
+    }
 
 
 def _unconstrained_point(model, posterior) -> dict:
@@ -385,7 +427,11 @@ def run(quick: bool = False, progress=print) -> dict:
     )
 
     progress(f"calibration benchmark: fast model, PyMC NUTS, {_describe(spec['fast_pymc'])} ...")
-    _, fast_pymc, _ = _sample(data, settings, None, "pymc", spec["fast_pymc"], SEED)
+    pymc_tree, fast_pymc, pymc_model = _sample(
+        data, settings, None, "pymc", spec["fast_pymc"], SEED
+    )
+    warm = _warm_start(pymc_model, pymc_tree)
+    del pymc_tree
     progress(f"  wall {fast_pymc['wall_s']:.1f} s, min ESS {fast_pymc['min_ess_bulk']:.0f}")
 
     progress(
@@ -394,7 +440,7 @@ def run(quick: bool = False, progress=print) -> dict:
     )
     naive_fns = naive_functions(settings.law)
     _, naive, naive_model = _sample(
-        data, settings, naive_fns, "pymc", spec["naive"], SEED, mode=NAIVE_MODE
+        data, settings, naive_fns, "pymc", spec["naive"], SEED, mode=NAIVE_MODE, warm=warm
     )
     progress(f"  wall {naive['wall_s']:.1f} s, min ESS {naive['min_ess_bulk']:.1f}")
 
@@ -419,7 +465,13 @@ def run(quick: bool = False, progress=print) -> dict:
             "seed": SEED,
             "fast_nutpie": {**spec["fast_nutpie"], "nutpie_options": NUTPIE_OPTIONS},
             "fast_pymc": {**spec["fast_pymc"], "cores": 1},
-            "naive": {**spec["naive"], "linker": "cvm (C)", "rel_step": _rel_step()},
+            "naive": {
+                **spec["naive"],
+                "linker": "cvm (C)",
+                "rel_step": _rel_step(),
+                "warm_start": "mass matrix, step size and start from fast_pymc",
+                "step_size": warm["step_size"],
+            },
             "gradient_calls": spec["gradient_calls"],
             "excluded_rows": data.excluded,
         },
