@@ -47,12 +47,10 @@ import warnings
 import numpy as np
 from pytensor.compile.mode import Mode
 from pytensor.gradient import DisconnectedType, disconnected_type, grad_not_implemented
-from pytensor.graph.basic import Apply
-from pytensor.graph.op import Op
 
 from ..forward import solvers
 from ..forward._validate import check_law
-from .ops import QUANTITIES, _as_float64_tensor, _check_quantity
+from .ops import QUANTITIES, _UniversalBase
 
 __all__ = [
     "NAIVE_MODE",
@@ -105,24 +103,9 @@ def naive_derivative(xi, law: str = "comer", quantity: str = "h", rel_step: floa
     return np.copysign(out, x)  # odd in xi; NaN stays NaN
 
 
-class _NaiveBase(Op):
-    """Elementwise float64 -> float64 black-box Op parametrised by law and quantity."""
-
-    __props__ = ("law", "quantity")
-
-    def __init__(self, law: str = "comer", quantity: str = "h"):
-        self.law = check_law(law)
-        self.quantity = _check_quantity(quantity)
-
-    def make_node(self, xi):
-        x = _as_float64_tensor(xi)
-        return Apply(self, [x], [x.type()])
-
-    def infer_shape(self, node, input_shapes):
-        return input_shapes
-
-    def __str__(self):
-        return f"{type(self).__name__}{{{self.law}, {self.quantity}}}"
+# the same elementwise float64 Op skeleton as the compiled Ops (law and quantity as
+# props); none of the numba registrations applies to these subclasses
+_NaiveBase = _UniversalBase
 
 
 class NaiveUniversalOp(_NaiveBase):
