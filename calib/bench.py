@@ -7,7 +7,9 @@ scenes, both materials, both constructions) under the ``load`` collapse law:
 ``fast_nutpie``
     The model of :mod:`evertcal.calib.model` with the compiled Ops of
     :mod:`evertcal.calib.ops`, sampled by
-    ``pm.sample(nuts_sampler="nutpie", chains=4, draws=1000, tune=TUNE)``.
+    ``pm.sample(nuts_sampler="nutpie", chains=4, draws=1000, tune=TUNE,
+    cores=NUTPIE_CORES)``: the chains run on threads over every CPU (PyMC's
+    own default would give nutpie one thread here, see :data:`NUTPIE_CORES`).
     Wall time runs from building the model to ``pm.sample`` returning, so it
     includes PyTensor's rewrites and numba compilation (in-process cold; the
     on-disk numba cache of PyTensor may be warm from an earlier run).
@@ -46,17 +48,17 @@ divides it by the wall time (compilation included). Ratios:
 
 Tuning length
 -------------
-The fast run samples as ``evertcal calibrate`` does: nutpie with its low-rank
-mass-matrix adaptation (:data:`evertcal.calib.fit.NUTPIE_OPTIONS`). Measured on
-this dataset (4 chains x 1000 draws, two seeds each): with 200 or 300 tuning
-steps the adaptation is not finished and the draws still take trees of depth
-about 6 (60-130 leapfrog steps), so the run is slower (40-80 s) even though
-R-hat (<= 1.007) and divergences (0) pass; from 400 steps on every draw takes
-15 steps (depth 4), and the wall time grows by about 1.5 s per 100 more tuning
-steps (400: 26-31 s, 500: 27-33 s, 700: 33-34 s, 1000: 39 s, under a load of
-about 2 on 2 cores). ``TUNE = 500`` is 100 steps clear of that edge. Four
-chains because R-hat needs several and nutpie runs them on threads over the
-two cores.
+The fast run samples as ``evertcal calibrate`` does, with nutpie's low-rank
+mass-matrix adaptation (:data:`evertcal.calib.fit.NUTPIE_OPTIONS`), but on
+every CPU. Measured on this dataset (4 chains x 1000 draws, two seeds each,
+nutpie on one thread under a load of about 2): with 200 or 300 tuning steps
+the adaptation is not finished and the draws still take trees of depth about
+6 (60-130 leapfrog steps), so the run is slower (40-80 s) even though R-hat
+(<= 1.007) and divergences (0) pass; from 400 steps on every draw takes 15
+steps (depth 4), and the wall time grows by about 1.5 s per 100 more tuning
+steps (400: 26-31 s, 500: 27-33 s, 700: 33-34 s, 1000: 39 s). ``TUNE = 500``
+is 100 steps clear of that edge. Four chains because R-hat needs several and
+they run on threads over the two cores.
 
 Gradient evaluations
 --------------------
@@ -80,7 +82,16 @@ import numpy as np
 from .fit import NUTPIE_OPTIONS
 from .model import Settings, build_model, prepare
 
-__all__ = ["ESS_PARAMETERS", "FULL", "QUICK", "RESULT_KEYS", "TARGETS", "TUNE", "run"]
+__all__ = [
+    "ESS_PARAMETERS",
+    "FULL",
+    "NUTPIE_CORES",
+    "QUICK",
+    "RESULT_KEYS",
+    "TARGETS",
+    "TUNE",
+    "run",
+]
 
 ESS_PARAMETERS = (
     "modulus",
@@ -93,6 +104,9 @@ ESS_PARAMETERS = (
 """The key parameters over which ESS is minimised and R-hat maximised."""
 
 SEED = 20240611
+NUTPIE_CORES = os.cpu_count() or 1
+"""Threads for nutpie's chains. Given explicitly: PyMC's default, ``cpu_count() // 2``
+(it assumes half the CPUs are hyper-threads), is 1 on this 2-CPU machine."""
 TUNE = 500
 NAIVE_DRAWS = 20
 
@@ -240,6 +254,7 @@ def _sample(data, settings, functions, sampler: str, spec: dict, seed: int, mode
         kwargs["idata_kwargs"] = {"include_transformed": True}
     elif sampler == "nutpie":
         kwargs["nuts"] = NUTPIE_OPTIONS  # as evertcal calibrate samples
+        kwargs["cores"] = NUTPIE_CORES
     if mode is not None:
         kwargs["compile_kwargs"] = {"mode": mode}
     t0 = time.perf_counter()
@@ -463,7 +478,11 @@ def run(quick: bool = False, progress=print) -> dict:
             "subset": list(spec["subset"] or []),
             "model": settings.to_dict(),
             "seed": SEED,
-            "fast_nutpie": {**spec["fast_nutpie"], "nutpie_options": NUTPIE_OPTIONS},
+            "fast_nutpie": {
+                **spec["fast_nutpie"],
+                "cores": NUTPIE_CORES,
+                "nutpie_options": NUTPIE_OPTIONS,
+            },
             "fast_pymc": {**spec["fast_pymc"], "cores": 1},
             "naive": {
                 **spec["naive"],
