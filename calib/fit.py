@@ -113,7 +113,7 @@ def calibrate(
         # nutpie's low-rank mass matrix follows the posterior's correlated directions
         # (specimen effects against their population): on the bundled data it cut the
         # leapfrog steps per draw from about 90 to 15 at equal ESS, with 0 divergences
-        kwargs = {"nuts": NUTPIE_OPTIONS}
+        kwargs = {"nuts": NUTPIE_OPTIONS, "cores": os.cpu_count() or 1}  # PyMC halves it
     with warnings.catch_warnings():
         # PyMC's first warm-up trajectories can overflow numpy in its kinetic energy
         # (a divergent step, counted as such); that is not an error of the run
