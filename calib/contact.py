@@ -62,16 +62,11 @@ from evertcal.forward import (
 from evertcal.forward._validate import as_float, positive
 from scipy import stats
 
-from .predict import (
-    RANGE_MARGIN,
-    STATS,
-    _check_pairs,
-    _draw_index,
-    _flat,
-    _posterior,
-    posterior_parameters,
-    smoothmax1,
-)
+from .draws import draw_index as _draw_index
+from .draws import flatten as _flat
+from .draws import new_tube, posterior_parameters, smoothmax1, specimen_factor
+from .draws import posterior as _posterior
+from .predict import RANGE_MARGIN, STATS, _check_pairs
 from .predict import _extrapolation as _range_flags
 
 __all__ = ["MARKER_SPACING", "SPECIMENS", "STATS", "contact", "default_positions"]
@@ -144,19 +139,20 @@ def _noise(value) -> float | None:
 def _tube(params: dict, post: xr.Dataset, index, specimen: str, rng) -> dict:
     """Per-draw modulus, collapse factor, wrinkle scale and collapse threshold of the tube."""
     n = params["modulus"].size
-    E, f = params["modulus"], params["collapse_factor"]
-    thr = params.get("displacement_threshold")
     z = rng.standard_normal((3, n))  # drawn in every mode, so the noise stream is the same
-    if specimen == "new":
-        E = E * np.exp(params["modulus_scatter"] * z[0])
-        f = f * np.exp(params["collapse_scatter"] * z[1])
-    elif specimen != "typical":  # a calibrated specimen: its own posterior
+    if specimen == "new":  # every per-tube variation of the run (evertcal.calib.draws)
+        return new_tube(params, z)
+    E, f = params["modulus"], params.get("collapse_factor")
+    thr = params.get("displacement_threshold")
+    if specimen != "typical":  # a calibrated specimen: its own posterior
         if "specimen_log_modulus" in post:
             E = np.exp(_flat(post["specimen_log_modulus"].sel(specimen=specimen), index))
-        f = _flat(post["specimen_collapse_factor"].sel(specimen=specimen), index)
-    if thr is not None and specimen != "typical":  # no specimen has its own in the model
-        thr = thr * np.exp(params["threshold_spread"] * z[2])
-    return {"modulus": E, "collapse_factor": f, "wrinkle_scale": smoothmax1(f), "threshold": thr}
+        own = specimen_factor(post, specimen, index)
+        f = own if own is not None and f is not None else f
+        if thr is not None:  # no specimen has its own threshold in the model
+            thr = thr * np.exp(params["threshold_spread"] * z[2])
+    scale = np.ones(n) if f is None else smoothmax1(f)
+    return {"modulus": E, "collapse_factor": f, "wrinkle_scale": scale, "threshold": thr}
 
 
 def _check_specimen(run, post: xr.Dataset, specimen, material, construction) -> str:
@@ -165,7 +161,7 @@ def _check_specimen(run, post: xr.Dataset, specimen, material, construction) -> 
     if specimen in SPECIMENS:
         return specimen
     names = [str(v) for v in post["specimen"].values] if "specimen" in post.coords else []
-    if specimen not in names or "specimen_collapse_factor" not in post:
+    if specimen not in names:
         shown = names[:6] + (["..."] if len(names) > 6 else [])
         raise ValueError(
             f"specimen must be one of {SPECIMENS} or a specimen of the run, got {specimen!r}; "
@@ -352,10 +348,13 @@ def contact(
     if collapse_law == "load":
         q_collapse = f * (np.pi * p * R**3 / L)
         buckled = hinge | (q_free >= q_collapse)
-    else:
+    elif collapse_law == "displacement":
         d_c = np.minimum(tube["threshold"], d_max)
         q_collapse = load_from_tip_deflection(d_c, *beam, law=law)
         buckled = hinge | (d_true >= d_c)
+    else:  # a run without collapse observations: only the deflection law's own hinge
+        q_collapse = np.pi * ps * R**3 / L
+        buckled = hinge
     q_collapse = np.broadcast_to(q_collapse, q_free.shape)
     load = np.where(buckled, q_collapse, q_free)
 

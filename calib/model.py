@@ -29,11 +29,20 @@ Terms, each built only when its observables are present:
     (one value per sweep: the probability of the observed bracket under the
     population law) is what PSIS-LOO compares.
 
+Each bracket enters the posterior once. Under the displacement law a threshold
+specimen's collapse is explained by the threshold alone: it has no collapse
+factor, and ``collapse_factor`` and ``collapse_scatter`` exist only for the
+constructions that keep the load law (over the dimension
+``factor_construction``; none at all when every construction is a threshold
+construction). A table without collapse observations (no ``collapsed``
+column) builds no collapse parameter.
+
 Specimens
 ---------
-Each specimen has its own modulus, log E_s ~ Normal(log modulus[material], sigma_E),
-and its own collapse factor, log f_s = log collapse_factor[m, c] +
-collapse_scatter z'_s.
+Each specimen has its own modulus, log E_s ~ Normal(log modulus[material], sigma_E).
+Each specimen whose collapse the load law explains has its own collapse factor,
+log f_s = log collapse_factor[m, c] + collapse_scatter z'_s (over ``specimen``, or
+``factor_specimen`` when only some specimens have one).
 
 Deflection beyond the theoretical collapse
 ------------------------------------------
@@ -66,7 +75,14 @@ from evertcal.datasets.intervals import collapse_intervals
 from .likelihood import interval_logp
 from .priors import PRIORS
 
-__all__ = ["COLLAPSE_LAWS", "ModelData", "Settings", "build_model", "prepare"]
+__all__ = [
+    "COLLAPSE_LAWS",
+    "ModelData",
+    "Settings",
+    "build_model",
+    "factor_constructions",
+    "prepare",
+]
 
 COLLAPSE_LAWS = ("load", "displacement")
 CONSTRUCTIONS = ("everted", "straight")
@@ -256,8 +272,10 @@ def prepare(ds: xr.Dataset) -> ModelData:
         }
         used[obst] = True
 
+    # a table without a ``collapsed`` column observed no collapse: no collapse term
+    observed = bool(ds.attrs.get("collapse_observed", 1))
     ci = collapse_intervals(ds)
-    keep = np.isin(ci["scene"].values.astype(str), COLLAPSE_SCENES)
+    keep = np.isin(ci["scene"].values.astype(str), COLLAPSE_SCENES) & observed
     if keep.any():
         c = ci.isel(sweep=np.flatnonzero(keep))
         lo = np.nan_to_num(c["moment_fraction_held"].values, nan=0.0)
@@ -276,10 +294,19 @@ def prepare(ds: xr.Dataset) -> ModelData:
             for k in ("load", "length", "pressure", "radius", "thickness"):
                 term[f"{k}_{end}"] = np.nan_to_num(c[f"{k}_{end}"].values, nan=1.0)
         data.collapse = term
-        for i in np.flatnonzero(c["outcome"].values):
+        step = ds["step"].values
+        for i in range(term["n"]):
             sp = spec_index[str(c["specimen"].values[i])]
-            rows = (obs_spec == sp) & collapsed & (scene == str(c["scene"].values[i]))
-            used |= rows
+            sweep = (obs_spec == sp) & (scene == str(c["scene"].values[i]))
+            if c["outcome"].values[i]:
+                used |= sweep & collapsed
+            h = int(c["held_obs"].values[i])
+            if h >= 0:  # the last held step is the bracket's lower end, read or not
+                used |= sweep & (step == step[h])
+        exclude(
+            np.isin(scene, COLLAPSE_SCENES) & ~collapsed & observed,
+            "held steps without a reading below the last held one (its bound implies them)",
+        )
     exclude(
         collapsed & (scene == "obstacle"),
         "obstacle markers of a buckled tube (straight-line model)",
@@ -292,32 +319,52 @@ def prepare(ds: xr.Dataset) -> ModelData:
     return data
 
 
-def _specimen_collapse_factors(data: ModelData, cf, scatter):
-    """Per-specimen collapse factors f_s, inside the bounds their own data imply.
+def factor_constructions(data: ModelData, settings: Settings) -> list[str]:
+    """The constructions whose collapse the load law explains (they get ``collapse_factor``).
 
-    A specimen that held at moment fraction a and collapsed at b has a < f_s <= b
+    Under the load law, every construction; under the displacement law, those that are
+    not threshold constructions. None at all when the data hold no collapse observation
+    (a table of deflections only): then no collapse parameter exists.
+    """
+    if not data.collapse:
+        return []
+    if settings.collapse_law == "load":
+        return list(data.constructions)
+    return [c for c in data.constructions if c not in settings.threshold_constructions]
+
+
+def _specimen_collapse_factors(data: ModelData, cf, scatter, members, spec_factor, dim: str):
+    """Per-specimen collapse factors f_s of the load-law specimens, inside their own brackets.
+
+    ``members`` indexes the specimens whose collapse the load law explains (all of them
+    under the load law; under the displacement law those outside the threshold
+    constructions); ``cf`` is indexed by (material, ``spec_factor``), the position of
+    each specimen's construction among the factor constructions. A specimen that held
+    at moment fraction a and collapsed at b has a < f_s <= b
     (f_s = a + (b - a) sigmoid(w)); without a collapse only f_s > a is known
-    (f_s = a + 0.05 exp(w)), a = 0 without a held step. Both collapse laws share
-    this part: it is the deflection model, in which f_s scales wrinkling and the
-    hinge when it exceeds 1 (straight tubes). For f_s < 1 (everted tubes) it does
-    not touch the deflection, and only the load law's collapse term reads it. The population law
-    log f_s ~ Normal(log collapse_factor[m, c], collapse_scatter) enters as a
-    potential with the transform's Jacobian. Sampling f_s inside its bracket is
-    exact interval censoring, and keeps every held step's deflection finite.
+    (f_s = a + 0.05 exp(w)), a = 0 without a held step. f_s is also
+    part of the deflection model, in which smoothmax(1, f_s) scales wrinkling and the
+    hinge when f_s exceeds 1 (straight tubes). The population law
+    log f_s ~ Normal(log collapse_factor[m, c], collapse_scatter) enters as a potential
+    with the transform's Jacobian. Sampling f_s inside its bracket is exact interval
+    censoring, and keeps every held step's deflection finite. A threshold specimen has
+    no f_s: its bracket enters the posterior once, through the threshold.
     """
     import pymc as pm
     import pytensor.tensor as pt
 
-    n = len(data.specimens)
-    lo, hi = np.zeros(n), np.full(n, np.inf)
+    n_all = len(data.specimens)
+    lo, hi = np.zeros(n_all), np.full(n_all, np.inf)
     c = data.collapse
     if c:
         lo[c["spec"]] = c["lo"]
         hi[c["spec"]] = c["hi"]
+    lo, hi = lo[members], hi[members]
+    n = members.size
     bounded = np.isfinite(hi)
     width = np.where(bounded, hi - lo, 1.0)
     # w = 0 is mid-bracket, or 5 % above the last held step where there is no upper bound
-    w = pm.Flat("specimen_collapse_w", dims="specimen")
+    w = pm.Flat("specimen_collapse_w", dims=dim)
     f_b = lo + width * pm.math.sigmoid(w)
     f_u = lo + UNBOUNDED_STEP * pt.exp(w)
     f_s = pt.switch(bounded, f_b, f_u)
@@ -326,10 +373,10 @@ def _specimen_collapse_factors(data: ModelData, cf, scatter):
         np.log(width) + pt.log(pm.math.sigmoid(w)) + pt.log(pm.math.sigmoid(-w)),
         np.log(UNBOUNDED_STEP) + w,
     )
-    group = cf[data.spec_material, data.spec_construction]
+    group = cf[data.spec_material[members], spec_factor[members]]
     logpdf = -pt.log(f_s * scatter) - 0.5 * ((pt.log(f_s) - pt.log(group)) / scatter) ** 2
     pm.Potential("specimen_collapse_prior", (logpdf + log_jac).sum() - 0.5 * n * np.log(2 * np.pi))
-    return pm.Deterministic("specimen_collapse_factor", f_s, dims="specimen")
+    return pm.Deterministic("specimen_collapse_factor", f_s, dims=dim)
 
 
 def _smoothmax1(f):
@@ -375,10 +422,27 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             e_s = pt.exp(log_e)
         else:
             e_s = modulus[data.spec_material]
-        cf = PRIORS["collapse_factor"].pymc("collapse_factor", dims=("material", "construction"))
-        cf_scatter = PRIORS["collapse_scatter"].pymc("collapse_scatter")
-        f_s = _specimen_collapse_factors(data, cf, cf_scatter)
-        scale_s = _smoothmax1(f_s)
+        factor_cons = factor_constructions(data, settings)
+        cf = cf_scatter = None
+        scale_s = pt.ones(len(data.specimens))
+        if factor_cons:
+            # the load law's groups; under the load law they are all of ``construction``
+            every = factor_cons == list(data.constructions)
+            cdim = "construction" if every else "factor_construction"
+            if not every:
+                model.add_coord(cdim, factor_cons)
+            pos = {k: i for i, k in enumerate(factor_cons)}
+            names = np.asarray(data.constructions)[data.spec_construction]
+            members = np.flatnonzero(np.isin(names, factor_cons))
+            spec_factor = np.array([pos.get(k, -1) for k in names], dtype=int)
+            sdim = "specimen"
+            if members.size != len(data.specimens):
+                sdim = "factor_specimen"
+                model.add_coord(sdim, [data.specimens[i] for i in members])
+            cf = PRIORS["collapse_factor"].pymc("collapse_factor", dims=("material", cdim))
+            cf_scatter = PRIORS["collapse_scatter"].pymc("collapse_scatter")
+            f_s = _specimen_collapse_factors(data, cf, cf_scatter, members, spec_factor, sdim)
+            scale_s = pt.set_subtensor(scale_s[members], _smoothmax1(f_s))
         sigma = PRIORS["sigma"].pymc("sigma", dims="material")
 
         def tip_mean(sp, q, length, p, r, t):
@@ -516,7 +580,7 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             if idx.size:
                 # the bracket itself constrains f_s (above); its marginal probability under
                 # the population law is what a new specimen's collapse is predicted with
-                g = (group[0][idx], group[1][idx])
+                g = (group[0][idx], spec_factor[sp[idx]])
                 put(idx, *cdfs(c["lo"][idx], c["hi"][idx], cf[g], cf_scatter))
             idx = np.flatnonzero(by_thr)
             if idx.size:

@@ -7,12 +7,17 @@ gives
   ``modulus[material]`` and collapse factor ``collapse_factor[m, c]``, whose
   smoothmax(1, f) scales wrinkling as in the model,
   y = forward.tip_deflection(Q, L, p s, R, t, E), +inf at and beyond the hinge;
-- the probability that the new specimen collapses:
+- the probability that a new specimen collapses, with every per-tube variation of
+  the run (the one definition of a new tube is in :mod:`evertcal.calib.draws`):
 
   * load law: P = Phi((log(Q L / (pi p R^3)) - log collapse_factor) / collapse_scatter),
     the chance that the specimen's own factor f_s lies below the root moment fraction;
-  * displacement law: P = Phi((log y - log displacement_threshold) / spread), with
-    spread = sqrt(threshold_scatter^2 + threshold_resolution^2), and P = 1 at the hinge.
+  * displacement law: P = Phi((log y - log displacement_threshold) / collapse_spread),
+    with collapse_spread = sqrt(threshold_scatter^2 + threshold_resolution^2 +
+    specimen_modulus_scatter^2) (the new tube's threshold and its modulus both vary,
+    and its deflection scales as 1 / E), and P = 1 at the hinge;
+  * a run without collapse observations has no collapse probability: :func:`predict`
+    leaves it out and says so, :func:`allowable` refuses.
 
 The posterior predictive collapse probability of a new specimen is the mean of
 P over the draws; the spread of P over the draws (its 5 % and 95 % quantiles)
@@ -24,7 +29,7 @@ plain arrays and :func:`evaluate` is the inner loop over draws x conditions
 :func:`predict` summarises it over many conditions in chunks; :func:`allowable`
 solves P(collapse) = alpha for a load, a length or a pressure.
 
-Depends on :mod:`evertcal.forward` and :mod:`evertcal.calib.fit`; never imports PyMC.
+Depends on :mod:`evertcal.forward` and :mod:`evertcal.calib.draws`; never imports PyMC.
 """
 
 from __future__ import annotations
@@ -42,8 +47,18 @@ from evertcal.forward import universal as _fw_universal
 from evertcal.forward._validate import as_float, finite, positive
 from scipy.special import ndtr, ndtri
 
+from .draws import (
+    _lerp,
+    check_group,
+    draw_index,
+    flatten,
+    group_collapse_law,
+    posterior,
+    posterior_parameters,
+    quantiles,
+    smoothmax1,
+)
 from .fit import run_settings
-from .model import SMOOTH
 
 __all__ = [
     "CONDITIONS",
@@ -52,8 +67,10 @@ __all__ = [
     "allowable",
     "calibrated_ranges",
     "evaluate",
+    "group_collapse_law",
     "posterior_parameters",
     "predict",
+    "smoothmax1",
 ]
 
 CONDITIONS = ("load", "length", "pressure", "radius", "thickness")
@@ -66,6 +83,10 @@ RANGE_MARGIN = 0.10
 """A condition up to 10 % outside the range of its group's calibration rows is not flagged."""
 CHUNK_ELEMENTS = 1 << 18  # draws x conditions per chunk: 2 MB per float64 array, cache-sized
 SOLVE_FOR = ("load", "length", "pressure")
+NO_COLLAPSE = (
+    "collapse probability not available: the run has no collapse observations "
+    "(its table has no 'collapsed' column)"
+)
 _BISECT_RTOL = 4e-16  # bisection in log x stops when hi / lo - 1 is below this
 _BISECT_MAX = 200
 
@@ -205,139 +226,9 @@ if _numba is not None:
 
 # --------------------------------------------------------------------------- posterior draws
 
-
-def _posterior(run) -> xr.Dataset:
-    if not isinstance(run, xr.DataTree):
-        raise TypeError(f"run must be an xarray.DataTree (from fit.load_run), got {type(run)!r}")
-    if "posterior" not in run.children:
-        raise ValueError("run has no posterior group; is it a calibration run?")
-    return run["posterior"].to_dataset()
-
-
-def _group_values(post: xr.Dataset) -> tuple[list[str], list[str]]:
-    cf = post["collapse_factor"]
-    return (
-        [str(v) for v in cf["material"].values],
-        [str(v) for v in cf["construction"].values],
-    )
-
-
-def _check_group(post: xr.Dataset, material, construction) -> None:
-    materials, constructions = _group_values(post)
-    material, construction = str(material), str(construction)
-    if material not in materials:
-        raise ValueError(f"material {material!r} is not in the run; its materials are {materials}")
-    if construction not in constructions:
-        raise ValueError(
-            f"construction {construction!r} is not in the run; "
-            f"its constructions are {constructions}"
-        )
-
-
-def _draw_index(n: int, max_draws, seed) -> np.ndarray | None:
-    if max_draws is None:
-        return None
-    if not isinstance(max_draws, int | np.integer) or isinstance(max_draws, bool) or max_draws < 1:
-        raise ValueError(f"max_draws must be an integer >= 1 or None, got {max_draws!r}")
-    if max_draws >= n:
-        return None
-    rng = np.random.default_rng(seed)
-    return np.sort(rng.choice(n, size=int(max_draws), replace=False))
-
-
-def _flat(da: xr.DataArray, index) -> np.ndarray:
-    v = np.ascontiguousarray(da.transpose("chain", "draw").values, dtype=np.float64).reshape(-1)
-    return v if index is None else v[index]
-
-
-def smoothmax1(f) -> np.ndarray:
-    """Smoothmax(1, f) = 1 + SMOOTH softplus((f - 1) / SMOOTH), as in the model."""
-    return 1.0 + SMOOTH * np.logaddexp(0.0, (np.asarray(f, dtype=np.float64) - 1.0) / SMOOTH)
-
-
-def posterior_parameters(run, material, construction, *, max_draws=None, seed=0) -> dict:
-    """The posterior draws of one (material, construction) group as flat arrays, in SI units.
-
-    Parameters
-    ----------
-    run : xarray.DataTree
-        A calibration run (:func:`evertcal.calib.fit.calibrate` or ``load_run``).
-    material, construction : str
-        The group; both must be among the run's coordinates.
-    max_draws : int, optional
-        Keep at most this many of the chain x draw samples: a random subset without
-        replacement, drawn with ``seed`` and kept in sampling order (deterministic).
-        ``None`` keeps all of them.
-    seed : int
-        Seed of that subset.
-
-    Returns
-    -------
-    dict
-        1-D float64 arrays over the kept draws: ``"modulus"`` (population effective modulus
-        E, Pa), ``"modulus_scatter"`` (log-sd of specimen moduli; 0 if the run has none),
-        ``"collapse_factor"``, ``"collapse_scatter"``, ``"wrinkle_scale"``
-        (smoothmax(1, collapse_factor)) and, for the displacement law,
-        ``"displacement_threshold"`` (m) and ``"threshold_spread"``
-        (sqrt(threshold_scatter^2 + threshold_resolution^2)); plus the strings
-        ``"collapse_law"`` and ``"law"`` (the curvature law).
-
-    Raises
-    ------
-    ValueError
-        If the material or the construction is not in the run (the message lists the
-        run's values), or ``max_draws`` is not a positive integer.
-    """
-    post = _posterior(run)
-    _check_group(post, material, construction)
-    settings = run_settings(run)
-    sel = {"material": str(material), "construction": str(construction)}
-    n = post.sizes["chain"] * post.sizes["draw"]
-    index = _draw_index(n, max_draws, seed)
-    cf = _flat(post["collapse_factor"].sel(sel), index)
-    out = {
-        "modulus": _flat(post["modulus"].sel(material=sel["material"]), index),
-        "modulus_scatter": (
-            _flat(post["specimen_modulus_scatter"], index)
-            if "specimen_modulus_scatter" in post
-            else np.zeros(cf.size)
-        ),
-        "collapse_factor": cf,
-        "collapse_scatter": _flat(post["collapse_scatter"], index),
-        "wrinkle_scale": smoothmax1(cf),
-        "collapse_law": group_collapse_law(run, construction),
-        "law": settings.law,
-    }
-    if out["collapse_law"] == "displacement":
-        scatter = _flat(post["threshold_scatter"], index)
-        thr = post["displacement_threshold"]
-        thr = thr.sel({"material": sel["material"], _threshold_dim(thr): sel["construction"]})
-        out["displacement_threshold"] = _flat(thr, index)
-        out["threshold_spread"] = np.sqrt(scatter**2 + settings.threshold_resolution**2)
-    return out
-
-
-def group_collapse_law(run, construction) -> str:
-    """The collapse law that governs a construction in a run.
-
-    Under the displacement law only the threshold constructions
-    (``Settings.threshold_constructions``, everted by default) collapse at a
-    displacement; the others keep the load law, as in the fitted model.
-    """
-    settings = run_settings(run)
-    post = _posterior(run)
-    if settings.collapse_law == "displacement" and "displacement_threshold" in post:
-        thr = post["displacement_threshold"]
-        governed = [str(v) for v in thr.coords[_threshold_dim(thr)].values]
-        if str(construction) in governed:
-            return "displacement"
-    return "load"
-
-
-def _threshold_dim(thr: xr.DataArray) -> str:
-    # the constructions the threshold is defined over: ``threshold_construction`` as the
-    # model names it, or ``construction`` where a run's threshold covers all of them
-    return "threshold_construction" if "threshold_construction" in thr.dims else "construction"
+_posterior = posterior
+_flat = flatten
+_draw_index = draw_index
 
 
 # --------------------------------------------------------------------------- the inner loop
@@ -381,14 +272,16 @@ def evaluate(params: dict, load, length, pressure, radius, thickness):
     collapse_probability, tip_deflection : numpy.ndarray of float64, shape (n, *C)
         Per draw, the probability that a new specimen of the group collapses, in
         [0, 1], and the typical specimen's tip deflection in m (+inf at and beyond
-        its hinge). Never NaN.
+        its hinge). The probability is NaN only for a run without collapse
+        observations (``collapse_law == "none"``), which has none; never otherwise.
 
     Notes
     -----
     y = Q L^3 / (3 pi E t R^3) h(Q L / (p s R^3)) with s = smoothmax(1, collapse_factor)
     (:func:`evertcal.forward.tip_deflection` at pressure p s). Under the load law
     P = Phi((log(Q L / (pi p R^3)) - log f) / collapse_scatter); under the displacement
-    law P = Phi((log y - log d) / spread), which is 1 where y is infinite.
+    law P = Phi((log y - log d) / collapse_spread), which is 1 where y is infinite:
+    a new tube's threshold and modulus both vary (see :mod:`evertcal.calib.draws`).
 
     Cost per draw x condition: the compiled universal function h, scipy's ``ndtr`` and a
     few in-place SIMD passes (a log, products); two output arrays and no other
@@ -409,9 +302,10 @@ def evaluate(params: dict, load, length, pressure, radius, thickness):
             log_a = np.log(params["collapse_factor"])
             inv_b = 1.0 / np.asarray(params["collapse_scatter"], dtype=np.float64)
             log_m = np.log(xi / np.pi)  # -inf at Q = 0: probability 0
-        else:
+        elif law == "displacement":
+            # a new tube: its own threshold and its own modulus (evertcal.calib.draws)
             log_a = np.log(params["displacement_threshold"])
-            inv_b = 1.0 / np.asarray(params["threshold_spread"], dtype=np.float64)
+            inv_b = 1.0 / np.asarray(params["collapse_spread"], dtype=np.float64)
 
     prob = np.empty((n, xi.size))
     np.divide(xi[None, :], s[:, None], out=prob)
@@ -422,6 +316,9 @@ def evaluate(params: dict, load, length, pressure, radius, thickness):
     if tiny.any():
         cols = y[:, tiny]
         y[:, tiny] = np.where(np.isnan(cols), np.inf, cols)
+    if law == "none":  # no collapse observations in the run: no collapse probability
+        prob.fill(np.nan)
+        return prob.reshape((n, *shape)), y.reshape((n, *shape))
     with np.errstate(divide="ignore"):
         if law == "load":
             np.subtract(log_m[None, :], log_a[:, None], out=prob)
@@ -434,15 +331,6 @@ def evaluate(params: dict, load, length, pressure, radius, thickness):
 
 
 # --------------------------------------------------------------------------- summaries
-
-
-def _lerp(a, b, t):
-    """Numpy's quantile interpolation, with equal or infinite ends kept (numpy gives NaN)."""
-    with np.errstate(invalid="ignore"):
-        d = b - a
-        v = np.where(t < 0.5, a + d * t, b - d * (1.0 - t))
-    v = np.where(np.isposinf(b) & (t > 0), np.inf, v)
-    return np.where((t == 0) | (a == b), a, v)
 
 
 def _positions(n: int, qs=QUANTILES):
@@ -470,12 +358,7 @@ def _summarise(x: np.ndarray):
 
 def _quantiles(x: np.ndarray, axis=0) -> np.ndarray:
     """QUANTILES over ``axis`` (numpy's linear method, infinities kept)."""
-    x = np.moveaxis(np.asarray(x, dtype=np.float64), axis, 0)
-    n = x.shape[0]
-    ks, ts = _positions(n)
-    srt = np.sort(x, axis=0)
-    lo, hi = srt[ks], srt[np.minimum(ks + 1, n - 1)]
-    return _lerp(lo, hi, ts.reshape((-1,) + (1,) * (x.ndim - 1)))
+    return quantiles(x, axis, QUANTILES)
 
 
 # --------------------------------------------------------------------------- conditions, ranges
@@ -545,9 +428,8 @@ def calibrated_ranges(run) -> dict[tuple[str, str], dict[str, tuple[float, float
 
 def _check_pairs(run, pairs) -> dict:
     """Raise for a pair not in the run (or without data); return the calibrated ranges."""
-    post = _posterior(run)
     for m, c in pairs:
-        _check_group(post, m, c)
+        check_group(run, m, c)
     ranges = calibrated_ranges(run)
     if ranges:
         for m, c in pairs:
@@ -752,6 +634,9 @@ def predict(run, conditions, *, max_draws=None, chunk_size=None, workers=None) -
             "draws": json.dumps(draws),  # per "material/construction"
         },
     )
+    if (laws == "none").all():
+        ds = ds.drop_vars("collapse_probability")
+        ds.attrs["note"] = NO_COLLAPSE
     return ds
 
 
@@ -816,8 +701,9 @@ def _per_draw(params, solve_for, z, given):
         if solve_for == "length":
             return np.pi * p * R**3 * m / Q
         return Q * L / (np.pi * R**3 * m)
-    # displacement law: the typical deflection reaches y* = d exp(spread z)
-    ystar = (params["displacement_threshold"] * np.exp(params["threshold_spread"] * z))[:, None]
+    # displacement law: the typical deflection reaches y* = d exp(collapse_spread z), where a
+    # new tube (its own threshold and modulus) collapses with probability alpha
+    ystar = (params["displacement_threshold"] * np.exp(params["collapse_spread"] * z))[:, None]
     E = params["modulus"][:, None]
     if solve_for == "load":
         return load_from_tip_deflection(ystar, L, p * s, R, t, E, law=law)
@@ -913,6 +799,11 @@ def allowable(
     cond = {"load": Q, "length": L, "pressure": p, "radius": R, "thickness": t}
     cond[solve_for] = None
     params = posterior_parameters(run, material, construction, max_draws=max_draws)
+    if params["collapse_law"] == "none":
+        raise ValueError(
+            "the run has no collapse observations (its table has no 'collapsed' column), "
+            "so it gives no collapse probability and no allowable"
+        )
     z = float(ndtri(a))
     per = _per_draw(params, solve_for, z, cond)  # (n, c)
 

@@ -529,7 +529,7 @@ def load(path, materials=None) -> xr.Dataset:
     """
     table = _read(path)
     text, units, ignored = _header(
-        table, QUANTITIES, (*IDENTITY_COLUMNS, "collapsed"), _REQUIRED, ("step",)
+        table, QUANTITIES, IDENTITY_COLUMNS, _REQUIRED, ("step", "collapsed")
     )
     problems: list[Problem] = []
     ident = _identity(table, text, problems)
@@ -540,7 +540,13 @@ def load(path, materials=None) -> xr.Dataset:
             values[q], missing[q] = _physical(table, units[q], problems)
         else:
             values[q], missing[q] = np.full(n, np.nan), np.ones(n, dtype=bool)
-    collapsed = _collapsed(table, text["collapsed"], problems)
+    # without a ``collapsed`` column the table records deflections only: every row is a
+    # held step, and no collapse observation exists (``collapse_observed`` = 0)
+    collapse_observed = "collapsed" in text
+    if collapse_observed:
+        collapsed = _collapsed(table, text["collapsed"], problems)
+    else:
+        collapsed = np.zeros(len(table.records), dtype=bool)
     _check_rows(table, ident, values, missing, units, problems)
     if not problems:
         steps = _steps(table, ident, values, units, collapsed, text.get("step"), problems)
@@ -598,7 +604,12 @@ def load(path, materials=None) -> xr.Dataset:
     ds = xr.Dataset(
         data_vars,
         coords=coords,
-        attrs={"source": table.source, "sha256": table.sha256, "schema": SCHEMA_VERSION},
+        attrs={
+            "source": table.source,
+            "sha256": table.sha256,
+            "schema": SCHEMA_VERSION,
+            "collapse_observed": int(collapse_observed),
+        },
     )
     for note in notes:
         warnings.warn(note, DataWarning, stacklevel=2)

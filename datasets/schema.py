@@ -26,7 +26,9 @@ column                    kind            meaning
 ``position_<unit>``       length          marker distance from the tip (0 <= x <= L)
 ``deflection_<unit>``     length          marker deflection, positive down
 ``tip_slope_<unit>``      angle           tip slope -dy/dx at the tip (rad, deg), optional
-``collapsed``             0/1, true/false the tube collapsed (buckled) at this step
+``collapsed`` (optional)  0/1, true/false the tube collapsed (buckled) at this step;
+                                          without it the table records deflections
+                                          only: every row held, no collapse observed
 ========================  ==============  ===========================================
 
 A *mass* unit in a load column (``load_g``, ``load_kg``, ``load_lb``) gives

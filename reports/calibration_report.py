@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..calib.draws import group_factor, specimen_factor
 from . import plots
 from .forward_report import forward_section, plot_error_curve, plot_error_vs_time
 from .html import Figures, page, table
@@ -192,8 +193,8 @@ def _typical(tree, material: str, construction: str) -> tuple[np.ndarray, np.nda
     post = tree["posterior"]
     idx = _draw_index(post)
     E = _flat(post["modulus"].sel(material=material), idx)
-    cf = _flat(post["collapse_factor"].sel(material=material, construction=construction), idx)
-    return E, _wrinkle_scale(cf)
+    cf = group_factor(post.to_dataset(), material, construction, idx)
+    return E, (np.ones(E.size) if cf is None else _wrinkle_scale(cf))
 
 
 def _fixed(ds, rows: np.ndarray, name: str) -> float:
@@ -386,7 +387,8 @@ def _obstacle_section(tree, ds, out: Path, figs: Figures, run_name: str) -> str:
                 E = np.exp(_flat(post["specimen_log_modulus"].sel(specimen=spec), idx))
             else:
                 E = _flat(post["modulus"].sel(material=m), idx)
-            s = _wrinkle_scale(_flat(post["specimen_collapse_factor"].sel(specimen=spec), idx))
+            f = specimen_factor(post.to_dataset(), spec, idx)
+            s = np.ones(Q.size) if f is None else _wrinkle_scale(f)
             L, p = ob["length"][j], ob["pressure"][j]
             R, t = ob["radius"][j], ob["thickness"][j]
             x = np.linspace(0.0, L, 60)
@@ -601,7 +603,9 @@ def _parameters_section(runs: dict, ds, truth, out: Path, figs: Figures) -> str:
     for law, tree in runs.items():
         p = tree["posterior"]
         for m, c in groups:
-            f = p["collapse_factor"].sel(material=m, construction=c).values.reshape(-1)
+            f = group_factor(p.to_dataset(), m, c)
+            if f is None:  # a threshold group (or no collapse data): it has no factor
+                continue
             seed = _seed_collapse(m, c)
             all_seed = next((v for label, v in seed if label.endswith("all experiments")), None)
             sd = f.std(ddof=1)

@@ -27,6 +27,52 @@ def _subset(ds, scenes):
     return ds.isel(obs=np.flatnonzero(np.isin(ds["scene"].values, scenes)))
 
 
+def test_a_held_step_without_a_reading_bounds_the_collapse(ds):
+    # the tube held at that step whether or not its deflection was read: it is the lower
+    # end of the collapse bracket, and it is used, not left out
+    sub = _subset(ds, ["load_sweep"])
+    spec = sub["specimen"].values.astype(str)
+    cons = sub["construction"].values.astype(str)
+    name = next(s for s, c in zip(spec, cons, strict=True) if c == "straight")
+    rows = np.flatnonzero((spec == name) & ~sub["collapsed"].values)
+    last = rows[-1]
+    y = sub["tip_deflection"].values.copy()
+    y[rows[-2:]] = np.nan  # the two last held steps were not read
+    blank = sub.assign(tip_deflection=("obs", y, sub["tip_deflection"].attrs))
+    data = prepare(blank)
+    c = data.collapse
+    k = int(np.flatnonzero(c["spec"] == data.specimens.index(name))[0])
+    q, length, p, r = (sub[v].values[last] for v in ("load", "length", "pressure", "radius"))
+    # eq. 7 of the seed: the moment fraction Q L / (pi p R^3) at the last held step
+    assert c["lo"][k] == pytest.approx(q * length / (np.pi * p * r**3), rel=1e-14)
+    assert data.tip["n"] == prepare(sub).tip["n"] - 2
+    # the last held step is used; the one below it is implied by it, and counted so
+    reasons = data.excluded
+    assert "rows with no observable for any term" not in reasons
+    assert (
+        reasons["held steps without a reading below the last held one (its bound implies them)"]
+        == 1
+    )
+    # the model's factor for that specimen lies above the held step
+    model = build_model(data, Settings())
+    f_s = _values(model, ["specimen_collapse_factor"], model.initial_point())[0]
+    assert f_s[data.specimens.index(name)] > c["lo"][k]
+
+
+def test_a_table_of_deflections_alone_builds_no_collapse_parameter(ds):
+    sub = _subset(ds, ["load_sweep"])
+    held = sub.isel(obs=np.flatnonzero(~sub["collapsed"].values))
+    held = held.assign_attrs(collapse_observed=0)
+    data = prepare(held)
+    assert not data.collapse
+    names = set(build_model(data, Settings()).named_vars)
+    assert "tip" in names
+    for name in ("collapse_factor", "collapse_scatter", "specimen_collapse_factor", "collapse"):
+        assert name not in names
+    names = set(build_model(data, Settings("displacement")).named_vars)
+    assert "displacement_threshold" not in names and "collapse_factor" not in names
+
+
 def test_every_row_is_used_or_counted(ds):
     data = prepare(ds)
     used = sum(t["n"] for t in (data.tip, data.profile, data.obstacle))
@@ -144,11 +190,88 @@ def test_model_logp_equals_its_numpy_twin(ds):
     assert UNBOUNDED_STEP > 0
 
 
+HINGE_RTOL = 1e-6  # loose: see its use
+
+
+def _sigmoid(w):
+    return 1.0 / (1.0 + np.exp(-w))
+
+
+def _capped_tip(q, length, p, r, t, e):
+    # the model caps xi at pi (1 - 1e-9): at the hinge the deflection is huge, not infinite
+    p_cap = np.maximum(p, q * length / (r**3 * np.pi * (1 - 1e-9)))
+    return forward.tip_deflection(q, length, p_cap, r, t, e)
+
+
+def _displacement_joint_np(data, settings, v):
+    """The displacement model's log density (constrained space), each bracket once."""
+    from evertcal.calib.priors import PRIORS
+
+    governed = settings.threshold_constructions
+    cons = np.array(data.constructions)[data.spec_construction]
+    thr_spec = np.isin(cons, governed)
+    total = PRIORS["modulus_ratio"].scipy().logpdf(v["modulus_ratio"]).sum()
+    total += stats.halfnorm(scale=0.15).logpdf(v["specimen_modulus_scatter"])
+    log_modulus = np.log(v["modulus"][data.spec_material])
+    total += stats.norm.logpdf(v["log_e"], log_modulus, v["specimen_modulus_scatter"]).sum()
+    total += PRIORS["sigma"].scipy().logpdf(v["sigma"]).sum()
+    total += PRIORS["displacement_threshold"].scipy().logpdf(v["thr"]).sum()
+    total += PRIORS["collapse_scatter"].scipy().logpdf(v["thr_scatter"])
+    scale = np.ones(len(data.specimens))
+    c = data.collapse
+    if (~thr_spec).any():
+        # the load law's specimens: a factor inside the own bracket, population law on it
+        total += PRIORS["collapse_factor"].scipy().logpdf(v["cf"]).sum()
+        total += PRIORS["collapse_scatter"].scipy().logpdf(v["cf_scatter"])
+        members = np.flatnonzero(~thr_spec)
+        lo, hi = np.zeros(len(data.specimens)), np.full(len(data.specimens), np.inf)
+        lo[c["spec"]], hi[c["spec"]] = c["lo"], c["hi"]
+        lo, hi, w = lo[members], hi[members], v["w"]
+        bounded = np.isfinite(hi)
+        width = np.where(bounded, hi - lo, 1.0)
+        f = np.where(bounded, lo + width * _sigmoid(w), lo + UNBOUNDED_STEP * np.exp(w))
+        jac = np.where(
+            bounded,
+            np.log(width) + np.log(_sigmoid(w)) + np.log(_sigmoid(-w)),
+            np.log(UNBOUNDED_STEP) + w,
+        )
+        factor_cons = [k for k in data.constructions if k not in governed]
+        col = np.array([factor_cons.index(k) for k in cons[members]])
+        median = v["cf"][data.spec_material[members], col]
+        total += (stats.lognorm.logpdf(f, s=v["cf_scatter"], scale=median) + jac).sum()
+        scale[members] = 1 + SMOOTH * np.logaddexp(0, (f - 1) / SMOOTH)
+    e_s = np.exp(v["log_e"])
+    t = data.tip
+    sp = t["spec"]
+    mu = _capped_tip(
+        t["load"], t["length"], t["pressure"] * scale[sp], t["radius"], t["thickness"], e_s[sp]
+    )
+    total += stats.norm.logpdf(t["y"], mu, v["sigma"][data.spec_material[sp]]).sum()
+    # each threshold specimen's bracket, once: between the modelled deflections of its last
+    # held and its collapsed step, seen through the resolution
+    sp = c["spec"]
+    by_thr = thr_spec[sp]
+
+    def tip(end):
+        q, length, p, r, t_ = (
+            c[f"{k}_{end}"] for k in ("load", "length", "pressure", "radius", "thickness")
+        )
+        return _capped_tip(q, length, p * scale[sp], r, t_, e_s[sp])
+
+    a = np.where(c["has_lo"], tip("held"), 1e-12)
+    b = np.where(c["has_hi"], tip("collapsed"), 1e3)
+    col = np.array([list(governed).index(k) if k in governed else 0 for k in cons[sp]])
+    median = v["thr"][data.spec_material[sp], col]
+    spread = np.hypot(v["thr_scatter"], settings.threshold_resolution)
+    ll = lk.interval_logp_np(a, b, median, spread)
+    return total + ll[by_thr].sum(), ll, by_thr
+
+
 @pytest.mark.parametrize(
     ("resolution", "governed"),
     [(THRESHOLD_RESOLUTION, ("everted",)), (0.0, ("everted",)), (0.0, ("everted", "straight"))],
 )
-def test_displacement_law_collapse_term_equals_its_numpy_twin(ds, resolution, governed):
+def test_displacement_model_log_density_counts_each_bracket_once(ds, resolution, governed):
     data = prepare(_subset(ds, ["load_sweep", "length_sweep"]))
     settings = Settings(
         "displacement", threshold_resolution=resolution, threshold_constructions=governed
@@ -158,49 +281,86 @@ def test_displacement_law_collapse_term_equals_its_numpy_twin(ds, resolution, go
     point = model.initial_point()
     for name in point:
         point[name] = point[name] + rng.normal(0, 0.3, point[name].shape)
-    names = (
-        "specimen_collapse_factor",
+    every = set(governed) == set(data.constructions)
+    names = [
+        "modulus_ratio",
+        "modulus",
+        "specimen_modulus_scatter",
         "specimen_log_modulus",
+        "sigma",
         "displacement_threshold",
         "threshold_scatter",
-        "collapse_factor",
-        "collapse_scatter",
         "collapse_loglik",
-    )
-    f_s, log_e, thr, scatter, cf, cf_scatter, ll = _values(model, names, point)
-    assert list(model.coords["threshold_construction"]) == list(governed)
-    c = data.collapse
-    sp = c["spec"]
-    scale = 1 + SMOOTH * np.logaddexp(0, (f_s[sp] - 1) / SMOOTH)
-
-    def tip(end):
-        q, length, p, r, t = (
-            c[f"{k}_{end}"] for k in ("load", "length", "pressure", "radius", "thickness")
+    ]
+    if not every:
+        names += ["collapse_factor", "collapse_scatter", "specimen_collapse_w"]
+    vals = dict(zip(names, _values(model, names, point), strict=True))
+    v = {
+        "modulus_ratio": vals["modulus_ratio"],
+        "modulus": vals["modulus"],
+        "specimen_modulus_scatter": vals["specimen_modulus_scatter"],
+        "log_e": vals["specimen_log_modulus"],
+        "sigma": vals["sigma"],
+        "thr": vals["displacement_threshold"],
+        "thr_scatter": vals["threshold_scatter"],
+    }
+    if not every:
+        v.update(
+            cf=vals["collapse_factor"],
+            cf_scatter=vals["collapse_scatter"],
+            w=vals["specimen_collapse_w"],
         )
-        # the model caps xi at pi (1 - 1e-9): the hinge is huge, not infinite
-        p_cap = np.maximum(p * scale, q * length / (r**3 * np.pi * (1 - 1e-9)))
-        return forward.tip_deflection(q, length, p_cap, r, t, np.exp(log_e[sp]))
-
-    # the bracket between the modelled deflections of the held and the collapsed step;
-    # an absent end lies far outside any threshold
-    a = np.where(c["has_lo"], tip("held"), 1e-12)
-    b = np.where(c["has_hi"], tip("collapsed"), 1e3)
-    cons = np.array(data.constructions)[data.spec_construction[sp]]
-    by_thr = np.isin(cons, governed)
-    col = np.array([list(governed).index(k) if k in governed else 0 for k in cons])
-    median = thr[data.spec_material[sp], col]
-    # a log-normal threshold seen through a log-normal resolution
-    spread = np.hypot(scatter, resolution)
-    threshold = lk.interval_logp_np(a, b, median, spread)
-    # the other constructions keep the load law's bracket of the moment fraction
-    load = lk.interval_logp_np(
-        c["lo"], c["hi"], cf[data.spec_material[sp], data.spec_construction[sp]], cf_scatter
+    want, ll, by_thr = _displacement_joint_np(data, settings, v)
+    assert np.isfinite(want)
+    got = model.compile_logp(jacobian=False)(point)
+    # with the straight tubes governed by a threshold, their held steps beyond Q_max sit at
+    # the capped hinge, where d log h / d log xi is about 1e9: one rounding of xi there moves
+    # the tip term by ~1e-7 of itself (HINGE_RTOL); elsewhere the two agree to rounding
+    np.testing.assert_allclose(got, want, rtol=HINGE_RTOL if every else 1e-9)
+    np.testing.assert_allclose(
+        vals["collapse_loglik"][by_thr], ll[by_thr], rtol=HINGE_RTOL if every else 1e-8
     )
-    expected = np.where(by_thr, threshold, load)
-    assert np.isfinite(expected).all()
-    np.testing.assert_allclose(ll, expected, rtol=1e-8)
-    logps = model.point_logps(point, round_vals=12)
-    np.testing.assert_allclose(logps["collapse"], threshold[by_thr].sum(), rtol=1e-8)
+    # the threshold constructions have no collapse factor: none exists for their groups
+    assert list(model.coords["threshold_construction"]) == list(governed)
+    if every:
+        for name in ("collapse_factor", "collapse_scatter", "specimen_collapse_factor"):
+            assert name not in model.named_vars
+    else:
+        left = [k for k in data.constructions if k not in governed]
+        assert list(model.coords["factor_construction"]) == left
+        cons = np.array(data.constructions)[data.spec_construction]
+        members = [s for s, k in zip(data.specimens, cons, strict=True) if k not in governed]
+        assert list(model.coords["factor_specimen"]) == members
+
+
+def test_displacement_law_ties_no_everted_bracket_to_the_load_law(ds):
+    # the gradient of the log density in collapse_factor and collapse_scatter must not
+    # change when the everted (threshold) specimens' brackets change
+    data = prepare(_subset(ds, ["load_sweep"]))
+    settings = Settings("displacement")
+    model = build_model(data, settings)
+    point = model.initial_point()
+    names = ("collapse_factor", "collapse_scatter")
+
+    def grads(d):
+        m = build_model(d, settings)
+        return m.compile_dlogp(vars=[m[n] for n in names])(point)
+
+    before = grads(data)
+    moved = prepare(_subset(ds, ["load_sweep"]))
+    cons = np.array(moved.constructions)[moved.spec_construction[moved.collapse["spec"]]]
+    everted = cons == "everted"
+    assert everted.any() and (~everted).any()
+    moved.collapse["lo"] = np.where(everted, 0.5 * moved.collapse["lo"], moved.collapse["lo"])
+    moved.collapse["hi"] = np.where(everted, 0.9 * moved.collapse["hi"], moved.collapse["hi"])
+    np.testing.assert_array_equal(grads(moved), before)
+    # ... while under the load law the same change moves them
+    load = Settings("load")
+    m0, m1 = build_model(data, load), build_model(moved, load)
+    p0 = m0.initial_point()
+    g0 = m0.compile_dlogp(vars=[m0["collapse_factor"]])(p0)
+    g1 = m1.compile_dlogp(vars=[m1["collapse_factor"]])(p0)
+    assert not np.allclose(g0, g1)
 
 
 def test_threshold_constructions_are_checked():

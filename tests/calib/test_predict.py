@@ -75,11 +75,20 @@ def make_run(
     if specimen_scatter:
         post["specimen_modulus_scatter"] = (("chain", "draw"), 0.05 + 0.01 * rng.random(shape))
     if collapse_law == "displacement":
+        # as the model writes it: the everted tubes collapse at a threshold and have no
+        # collapse factor; the straight ones keep the load law
+        thr = np.reshape(threshold, (2, 2)) * np.exp(0.05 * rng.normal(size=(*shape, 2, 2)))
         post["displacement_threshold"] = (
-            ("chain", "draw", "material", "construction"),
-            np.reshape(threshold, (2, 2)) * np.exp(0.05 * rng.normal(size=(*shape, 2, 2))),
+            ("chain", "draw", "material", "threshold_construction"),
+            thr[..., :1],
         )
         post["threshold_scatter"] = (("chain", "draw"), 0.1 + 0.02 * rng.random(shape))
+        cf = post["collapse_factor"].sel(construction=["straight"]).values
+        post = post.drop_vars(["collapse_factor", "construction"])
+        post["collapse_factor"] = (("chain", "draw", "material", "factor_construction"), cf)
+        post = post.assign_coords(
+            threshold_construction=["everted"], factor_construction=["straight"]
+        )
     children = {"posterior": post}
     if data:
         pairs = pairs or [(m, c) for m in MATERIALS for c in CONSTRUCTIONS]
@@ -133,20 +142,42 @@ def smoothmax1(f):
 def reference(run, m, c, load, length, pressure, radius, thickness):
     """P and y per draw (rows) and condition (columns), from scipy and the forward model."""
     law = fit.run_settings(run)
+    post = run["posterior"]
     E = draws_of(run, "modulus", material=m)
-    f = draws_of(run, "collapse_factor", material=m, construction=c)
-    s = smoothmax1(f)
+    by_threshold = (
+        "displacement_threshold" in post
+        and c in post["displacement_threshold"]["threshold_construction"].values
+    )
+    if by_threshold:  # a threshold tube has no collapse factor: it wrinkles at scale 1
+        s = np.ones(E.size)
+    else:
+        dim = (
+            "construction"
+            if "construction" in post["collapse_factor"].dims
+            else "factor_construction"
+        )
+        f = draws_of(run, "collapse_factor", material=m, **{dim: c})
+        s = smoothmax1(f)
     rows_p, rows_y = [], []
     for i in range(E.size):
         y = forward.tip_deflection(load, length, pressure * s[i], radius, thickness, E[i])
-        if law.collapse_law == "load":
+        if not by_threshold:
             cs = draws_of(run, "collapse_scatter")[i]
             with np.errstate(divide="ignore"):
                 z = (np.log(load * length / (np.pi * pressure * radius**3)) - np.log(f[i])) / cs
             p = stats.norm.cdf(z)
         else:
-            d = draws_of(run, "displacement_threshold", material=m, construction=c)[i]
-            spread = math.hypot(draws_of(run, "threshold_scatter")[i], law.threshold_resolution)
+            d = draws_of(run, "displacement_threshold", material=m, threshold_construction=c)[i]
+            # a new tube's own threshold and its own modulus: y_new / d_new is log-normal
+            # with sd sqrt(threshold_scatter^2 + resolution^2 + modulus_scatter^2)
+            sd_e = (
+                draws_of(run, "specimen_modulus_scatter")[i]
+                if "specimen_modulus_scatter" in post
+                else 0.0
+            )
+            spread = math.sqrt(
+                draws_of(run, "threshold_scatter")[i] ** 2 + law.threshold_resolution**2 + sd_e**2
+            )
             with np.errstate(divide="ignore"):
                 p = np.where(np.isinf(y), 1.0, stats.norm.cdf((np.log(y) - np.log(d)) / spread))
         rows_p.append(p)
@@ -167,9 +198,8 @@ def table(m="LDPE", c="everted", **over):
 # --------------------------------------------------------------------------- posterior_parameters
 
 
-@pytest.mark.parametrize("collapse_law", ["load", "displacement"])
-def test_posterior_parameters_are_the_flattened_draws(runs, collapse_law):
-    run = runs[collapse_law]
+def test_posterior_parameters_are_the_flattened_draws(runs):
+    run = runs["load"]
     p = pr.posterior_parameters(run, "nylon", "straight")
     np.testing.assert_array_equal(p["modulus"], draws_of(run, "modulus", material="nylon"))
     f = draws_of(run, "collapse_factor", material="nylon", construction="straight")
@@ -177,32 +207,32 @@ def test_posterior_parameters_are_the_flattened_draws(runs, collapse_law):
     np.testing.assert_allclose(p["wrinkle_scale"], smoothmax1(f), rtol=1e-15)
     np.testing.assert_array_equal(p["collapse_scatter"], draws_of(run, "collapse_scatter"))
     np.testing.assert_array_equal(p["modulus_scatter"], draws_of(run, "specimen_modulus_scatter"))
-    assert p["collapse_law"] == collapse_law
+    assert p["collapse_law"] == "load"
     assert p["law"] == "comer"
-    if collapse_law == "displacement":
-        d = draws_of(run, "displacement_threshold", material="nylon", construction="straight")
-        np.testing.assert_array_equal(p["displacement_threshold"], d)
-        # resolution 0.05: the run's settings (the Settings default)
-        want = np.sqrt(draws_of(run, "threshold_scatter") ** 2 + 0.05**2)
-        np.testing.assert_allclose(p["threshold_spread"], want, rtol=1e-15)
-    else:
-        assert "displacement_threshold" not in p
+    assert "displacement_threshold" not in p
 
 
-def threshold_on_everted(run):
-    """The run as the model now writes it: a threshold over the everted construction only."""
-    post = run["posterior"].to_dataset()
-    thr = post["displacement_threshold"].sel(construction=["everted"])
-    post = post.drop_vars("displacement_threshold")
-    post["displacement_threshold"] = thr.rename(construction="threshold_construction")
-    run["posterior"] = xr.DataTree(post)
-    return run
+def test_posterior_parameters_of_a_threshold_group(runs):
+    run = runs["displacement"]
+    p = pr.posterior_parameters(run, "nylon", "everted")
+    assert p["collapse_law"] == "displacement"
+    d = draws_of(run, "displacement_threshold", material="nylon", threshold_construction="everted")
+    np.testing.assert_array_equal(p["displacement_threshold"], d)
+    # resolution 0.05: the run's settings (the Settings default)
+    spread = np.sqrt(draws_of(run, "threshold_scatter") ** 2 + 0.05**2)
+    np.testing.assert_allclose(p["threshold_spread"], spread, rtol=1e-15)
+    # a new tube's modulus scatter widens its collapse law (its deflection scales as 1 / E)
+    sd_e = draws_of(run, "specimen_modulus_scatter")
+    np.testing.assert_allclose(p["collapse_spread"], np.hypot(spread, sd_e), rtol=1e-15)
+    # no collapse factor, and the plain wrinkling law
+    assert "collapse_factor" not in p and "collapse_scatter" not in p
+    np.testing.assert_array_equal(p["wrinkle_scale"], np.ones(d.size))
 
 
 def test_only_the_threshold_constructions_collapse_at_a_displacement():
     # the model defines the threshold over the constructions it governs (everted by
     # default, calib/model.py); the others keep the load law, in prediction too
-    run = threshold_on_everted(make_run("displacement"))
+    run = make_run("displacement")
     thr = run["posterior"]["displacement_threshold"].rename(threshold_construction="construction")
     everted = pr.posterior_parameters(run, "nylon", "everted")
     straight = pr.posterior_parameters(run, "nylon", "straight")
@@ -279,7 +309,7 @@ def test_evaluate_matches_scipy_and_the_forward_model(runs, collapse_law, m, c):
     assert not np.isnan(prob).any() and not np.isnan(y).any()
     assert (prob[:, 0] == 0).all() and (y[:, 0] == 0).all()  # no load
     assert np.isinf(y[:, -1]).all()  # past every draw's hinge
-    if collapse_law == "displacement":
+    if params["collapse_law"] == "displacement":
         assert (prob[:, -1] == 1).all()  # the hinge is a collapse
 
 
@@ -408,7 +438,7 @@ def test_groups_are_predicted_with_their_own_draws(runs):
 
 
 def test_predict_names_the_law_of_each_condition():
-    run = threshold_on_everted(make_run("displacement"))
+    run = make_run("displacement")
     cols = {"material": "nylon", "construction": ["everted", "straight"], "load": 0.1, **COND}
     cols["thickness"] = 120e-6
     ds = pr.predict(run, cols)
@@ -535,22 +565,27 @@ GIVEN = {
 def group_draws(run, m="LDPE", c="everted"):
     """The draws the reference needs, flattened once (xarray selection is slow per call)."""
     settings = fit.run_settings(run)
-    out = {
-        "law": settings.collapse_law,
-        "E": draws_of(run, "modulus", material=m),
-        "f": draws_of(run, "collapse_factor", material=m, construction=c),
-        "cs": draws_of(run, "collapse_scatter"),
-    }
-    if settings.collapse_law == "displacement":
-        out["d"] = draws_of(run, "displacement_threshold", material=m, construction=c)
-        out["spread"] = np.hypot(draws_of(run, "threshold_scatter"), settings.threshold_resolution)
+    out = {"law": settings.collapse_law, "E": draws_of(run, "modulus", material=m)}
+    if settings.collapse_law == "displacement":  # everted: a threshold, no collapse factor
+        out["f"] = np.ones(out["E"].size)  # smoothmax(1, f) = 1: the plain wrinkling law
+        out["d"] = draws_of(run, "displacement_threshold", material=m, threshold_construction=c)
+        # a new tube: its threshold's spread and its modulus scatter
+        out["spread"] = np.sqrt(
+            draws_of(run, "threshold_scatter") ** 2
+            + settings.threshold_resolution**2
+            + draws_of(run, "specimen_modulus_scatter") ** 2
+        )
+    else:
+        out["f"] = draws_of(run, "collapse_factor", material=m, construction=c)
+        out["cs"] = draws_of(run, "collapse_scatter")
     return out
 
 
 def p_one(g, i, load, length, pressure):
     """P_draw for draw i at one condition: scipy's normal CDF and the forward model."""
     f = g["f"][i]
-    y = float(forward.tip_deflection(load, length, pressure * smoothmax1(f), R, T, g["E"][i]))
+    scale = 1.0 if g["law"] == "displacement" else smoothmax1(f)
+    y = float(forward.tip_deflection(load, length, pressure * scale, R, T, g["E"][i]))
     if g["law"] == "load":
         z = (math.log(load * length / (math.pi * pressure * R**3)) - math.log(f)) / g["cs"][i]
         return float(stats.norm.cdf(z))
@@ -1008,10 +1043,66 @@ def test_on_a_real_short_fit(tmp_path):
 
 
 def test_cli_predict_reports_the_groups_own_law(capsys, tmp_path):
-    path = fit.save_run(threshold_on_everted(make_run("displacement")), tmp_path / "r.nc")
+    path = fit.save_run(make_run("displacement"), tmp_path / "r.nc")
     tube = [a if a != "everted" else "straight" for a in TUBE]
     argv = ["predict", str(path), *tube, "--load", "0.1N", "--length", "0.3m"]
     doc, _ = cli_json(capsys, [*argv, "--pressure", "10kPa", "--json"])
     assert doc["collapse_law"] == "load"
     assert main([*argv, "--pressure", "10kPa"]) == 0
     assert "collapse law load" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------ a new tube, by brute force
+
+MC_TUBES = 2000  # new tubes simulated per posterior draw
+MC_SIGMAS = 4.5  # agreement within this many Monte Carlo standard errors
+
+
+def brute_force_collapse(run, m, c, load, length, pressure, rng):
+    """Fraction of simulated new tubes that collapse: every draw, MC_TUBES tubes each.
+
+    Each new tube gets its own modulus (specimen_modulus_scatter) and its own collapse
+    point (a factor under the load law, a displacement under the displacement law) and
+    is simulated with evertcal.forward, independently of evertcal.calib.
+    """
+    settings = fit.run_settings(run)
+    post = run["posterior"]
+    E = draws_of(run, "modulus", material=m)[:, None]
+    sd_e = draws_of(run, "specimen_modulus_scatter")[:, None]
+    e_new = E * np.exp(sd_e * rng.standard_normal((E.size, MC_TUBES)))
+    t = T if m == "LDPE" else 120e-6
+    if settings.collapse_law == "displacement" and c in post["threshold_construction"].values:
+        d = draws_of(run, "displacement_threshold", material=m, threshold_construction=c)
+        spread = np.hypot(draws_of(run, "threshold_scatter"), settings.threshold_resolution)
+        d_new = d[:, None] * np.exp(spread[:, None] * rng.standard_normal(e_new.shape))
+        y_new = forward.tip_deflection(load, length, pressure, R, t, e_new)
+        return float(np.mean(y_new >= d_new))
+    dim = (
+        "construction" if "construction" in post["collapse_factor"].dims else "factor_construction"
+    )
+    f = draws_of(run, "collapse_factor", material=m, **{dim: c})[:, None]
+    cs = draws_of(run, "collapse_scatter")[:, None]
+    f_new = f * np.exp(cs * rng.standard_normal(e_new.shape))
+    return float(np.mean(load * length / (np.pi * pressure * R**3) >= f_new))
+
+
+@pytest.mark.parametrize(
+    ("collapse_law", "c"),
+    [("load", "everted"), ("displacement", "everted"), ("displacement", "straight")],
+)
+def test_new_tube_collapse_probability_and_allowable_match_brute_force(runs, collapse_law, c):
+    run = runs[collapse_law]
+    rng = np.random.default_rng(11)
+    given = {"length": 0.357, "pressure": 10.34e3}
+    q = pr.allowable(run, "LDPE", c, "load", radius=R, thickness=T, **given)["load"]
+    q = q.sel(stat="mean").item()
+    n = run["posterior"].sizes["chain"] * run["posterior"].sizes["draw"] * MC_TUBES
+    for load in (0.9 * q, q, 1.05 * q):
+        want = brute_force_collapse(run, "LDPE", c, load, rng=rng, **given)
+        got = pr.predict(run, table(c=c, load=load))["collapse_probability"]
+        got = got.sel(stat="mean").item()
+        se = math.sqrt(max(want * (1 - want), 1e-4) / n)
+        assert abs(got - want) < MC_SIGMAS * se, (load, got, want, se)
+    # at the allowable itself, the brute-force new tubes collapse with probability alpha
+    want = brute_force_collapse(run, "LDPE", c, q, rng=rng, **given)
+    assert abs(want - 0.05) < MC_SIGMAS * math.sqrt(0.05 * 0.95 / n)

@@ -135,9 +135,14 @@ def test_missing_required_column(write_csv, table):
     header, data = table.without("scene")
     with pytest.raises(DataError, match="row 1, column 'scene': missing required column"):
         load(write_csv(header, data))
+
+
+def test_a_table_without_a_collapsed_column_records_deflections_only(write_csv, table):
+    # a scene that records deflections only needs no collapse column: every row held
     header, data = table.without("collapsed")
-    with pytest.raises(DataError, match="missing required column 'collapsed'"):
-        load(write_csv(header, data))
+    ds = load(write_csv(header, data))
+    assert ds.attrs["collapse_observed"] == 0
+    assert not ds["collapsed"].values.any()
 
 
 def test_unknown_unit(write_csv, table):

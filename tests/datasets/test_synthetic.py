@@ -7,6 +7,7 @@ says where it comes from.
 
 from __future__ import annotations
 
+import io
 import json
 
 import numpy as np
@@ -40,27 +41,96 @@ def values(ds, name, mask=None):
 # --- determinism and the bundled files ------------------------------------------------------
 
 
+# The bundled files must regenerate wherever the package installs, but numpy's exp and log
+# are not bit-identical across CPUs and library builds (a last-digit difference was seen in
+# default_truth.json on another machine). Regenerated numbers are therefore compared with a
+# tolerance: the truth's floats to REGEN_RTOL (a few ulps, amplified by the few hundred
+# operations behind each derived number, stays far below it), and the CSVs' printed numbers
+# to one unit of their last printed digit (a value on a rounding boundary may round the
+# other way). Within one process, generation is bit-for-bit deterministic.
+REGEN_RTOL = 1e-9
+
+
+def _same_json(a, b, path="truth"):
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), path
+        for k in a:
+            _same_json(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same_json(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and not isinstance(b, bool) and isinstance(b, int | float):
+        assert b == pytest.approx(a, rel=REGEN_RTOL, abs=0), path
+    else:
+        assert a == b, path
+
+
+def _same_csv(a: str, b: str, name: str):
+    ta = pd.read_csv(io.StringIO(a), dtype=str, keep_default_na=False)
+    tb = pd.read_csv(io.StringIO(b), dtype=str, keep_default_na=False)
+    assert list(ta.columns) == list(tb.columns), name
+    assert ta.shape == tb.shape, name
+    for col in ta.columns:
+        x, y = ta[col].to_numpy(), tb[col].to_numpy()
+        fx = pd.to_numeric(pd.Series(x), errors="coerce").to_numpy()
+        fy = pd.to_numeric(pd.Series(y), errors="coerce").to_numpy()
+        text = np.isnan(fx) & (x != "")
+        if text.any() or not np.isfinite(fx).any():
+            np.testing.assert_array_equal(x, y, err_msg=f"{name}: {col}")
+            continue
+        decimals = max((len(v.split(".")[1]) for v in x if "." in v), default=0)
+        np.testing.assert_array_equal(np.isnan(fx), np.isnan(fy), err_msg=f"{name}: {col}")
+        ok = ~np.isnan(fx)
+        unit = 10.0**-decimals
+        np.testing.assert_allclose(fx[ok], fy[ok], rtol=0, atol=unit * (1 + 1e-9), err_msg=col)
+
+
 def test_generate_is_deterministic_and_the_bundled_files_are_fresh(generated, tmp_path):
     frame, truth = generated
-    # a second, independent run (the command line, which generates again) gives the same bytes,
-    # and so do the bundled files: they cannot go stale without this test failing
+    # a second, independent run (the command line, which generates again) gives the same
+    # bytes on this machine, and the bundled files the same numbers within the tolerances
+    # above: they cannot go stale without this test failing
     assert syn.main(["--out", str(tmp_path)]) == 0
     fresh = {"default.csv": syn.to_csv(frame), "materials.csv": syn.to_csv(syn.materials_frame())}
     for name, bundled in [
         ("default.csv", default_path()),
-        ("default_truth.json", default_truth_path()),
         ("materials.csv", default_materials_path()),
     ]:
-        written = (tmp_path / name).read_bytes()
-        assert written == bundled.read_bytes(), name
-        if name in fresh:
-            assert written == fresh[name].encode(), name
-    assert default_truth() == json.loads(json.dumps(truth))
-    # read back as a table, too (robust to float formatting)
-    bundled = pd.read_csv(default_path())
-    pd.testing.assert_frame_equal(
-        bundled, frame, check_dtype=False, check_exact=False, rtol=1e-12, atol=0
-    )
+        written = (tmp_path / name).read_text()
+        assert written == fresh[name], name
+        _same_csv(written, bundled.read_text(), name)
+    written = json.loads((tmp_path / "default_truth.json").read_text())
+    assert written == json.loads(json.dumps(truth))
+    _same_json(written, json.loads(default_truth_path().read_text()))
+    _same_json(default_truth(), json.loads(json.dumps(truth)))
+
+
+def test_the_regeneration_check_sees_a_real_change(generated):
+    frame, truth = generated
+    text = syn.to_csv(frame)
+    # a last-digit flip passes, a change of two units in the last digit does not
+    row = text.splitlines()[1].split(",")
+    col = next(i for i, v in enumerate(row) if "." in v and v.replace(".", "").isdigit())
+    dec = len(row[col].split(".")[1])
+    for units, ok in ((1, True), (3, False)):
+        changed = row.copy()
+        changed[col] = f"{float(row[col]) + units * 10.0**-dec:.{dec}f}"
+        lines = text.splitlines()
+        lines[1] = ",".join(changed)
+        other = "\n".join(lines) + "\n"
+        if ok:
+            _same_csv(text, other, "default.csv")
+        else:
+            with pytest.raises(AssertionError):
+                _same_csv(text, other, "default.csv")
+    moved = json.loads(json.dumps(truth))
+    moved["seed"] = moved["seed"]
+    _same_json(json.loads(json.dumps(truth)), moved)
+    first = next(k for k, v in moved.items() if isinstance(v, float))
+    moved[first] *= 1 + 1e-6
+    with pytest.raises(AssertionError):
+        _same_json(json.loads(json.dumps(truth)), moved)
 
 
 def test_a_different_seed_gives_different_data(generated):
