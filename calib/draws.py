@@ -45,6 +45,7 @@ __all__ = [
     "flatten",
     "group_collapse_law",
     "group_factor",
+    "has_collapse",
     "new_tube",
     "posterior",
     "posterior_parameters",
@@ -140,6 +141,12 @@ def check_group(run, material, construction) -> None:
             f"construction {construction!r} is not in the run; "
             f"its constructions are {constructions}"
         )
+
+
+def has_collapse(run) -> bool:
+    """Whether a run has collapse parameters (its data observed collapses, or held steps)."""
+    post = posterior(run)
+    return "collapse_factor" in post or "displacement_threshold" in post
 
 
 def group_collapse_law(run, construction) -> str:

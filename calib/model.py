@@ -210,7 +210,19 @@ def prepare(ds: xr.Dataset) -> ModelData:
         used[mask] = True
 
     y = ds["tip_deflection"].values
-    tip = np.flatnonzero(np.isin(scene, SWEEP_SCENES) & ~collapsed & np.isfinite(y))
+    # a table without a ``collapsed`` column observed no collapse: no collapse term, so no
+    # collapse factor scales the hinge, and the plain law has no finite deflection at or
+    # beyond it (Q L >= pi p R^3): such steps are left out, and counted
+    observed = bool(ds.attrs.get("collapse_observed", 1))
+    if not observed:
+        with np.errstate(invalid="ignore"):
+            xi = ds["load"].values * ds["length"].values
+            xi = xi / (ds["pressure"].values * ds["radius"].values ** 3)
+        exclude(
+            xi >= XI_CAP,
+            "held steps at or beyond the plain law's hinge (no collapse observations)",
+        )
+    tip = np.flatnonzero(np.isin(scene, SWEEP_SCENES) & ~collapsed & np.isfinite(y) & ~used)
     if tip.size:
         data.tip = {
             "n": tip.size,
@@ -272,8 +284,6 @@ def prepare(ds: xr.Dataset) -> ModelData:
         }
         used[obst] = True
 
-    # a table without a ``collapsed`` column observed no collapse: no collapse term
-    observed = bool(ds.attrs.get("collapse_observed", 1))
     ci = collapse_intervals(ds)
     keep = np.isin(ci["scene"].values.astype(str), COLLAPSE_SCENES) & observed
     if keep.any():
@@ -313,7 +323,7 @@ def prepare(ds: xr.Dataset) -> ModelData:
     )
     exclude(collapsed & (scene != "obstacle"), "collapsed rows with no collapse bracket")
     exclude(np.ones_like(used), "rows with no observable for any term")
-    if ci.sizes["sweep"] and (~keep).any():
+    if observed and ci.sizes["sweep"] and (~keep).any():
         excluded["obstacle collapse brackets (sweeps, load unknown)"] = int((~keep).sum())
     data.excluded = excluded
     return data

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..calib.draws import group_factor, specimen_factor
+from ..calib.draws import group_factor, has_collapse, specimen_factor
 from . import plots
 from .forward_report import forward_section, plot_error_curve, plot_error_vs_time
 from .html import Figures, page, table
@@ -1557,15 +1557,18 @@ def write_report(
                 f'<p class="note">No comparison: {_esc(comparison["error"])}</p>',
             )
         )
-    say("section: collapse probability")
-    if predictions is None:
-        predictions = seed_predictions(runs, ds, alpha)
-    sections.append(
-        (
-            SECTION_TITLES["probability"],
-            _probability_section(runs, ds, out, figs, predictions, alpha),
+    # a run without collapse observations has no collapse probability: no such section
+    with_collapse = {law: t for law, t in runs.items() if has_collapse(t)}
+    if with_collapse:
+        say("section: collapse probability")
+        if predictions is None:
+            predictions = seed_predictions(with_collapse, ds, alpha)
+        sections.append(
+            (
+                SECTION_TITLES["probability"],
+                _probability_section(with_collapse, ds, out, figs, predictions, alpha),
+            )
         )
-    )
     say("section: diagnostics")
     sections.append((SECTION_TITLES["diagnostics"], _diagnostics_section(runs, ds, out, figs)))
     say("section: validation against the seed")

@@ -135,12 +135,17 @@ def _cmd_predict(args) -> int:
         max_draws=args.max_draws,
     )
     row = ds.isel(condition=0)
-    prob = row["collapse_probability"].values
+    # a run without collapse observations gives deflections only, and says so
+    prob = row["collapse_probability"].values if "collapse_probability" in row else None
     defl = row["tip_deflection"].values
     warnings = _extrapolation_warnings(row)
     if args.json:
         doc = {
-            "collapse_probability": _stat(prob, "1", "cannot happen"),
+            "collapse_probability": (
+                _stat(prob, "1", "cannot happen")
+                if prob is not None
+                else {"value": None, "note": pr.NO_COLLAPSE}
+            ),
             "tip_deflection": _stat(
                 defl,
                 "m",
@@ -161,7 +166,10 @@ def _cmd_predict(args) -> int:
     _header(args, str(row["collapse_law"].item()), _draws(ds), given)
     print()
     print(f"{'':24} {'mean':>11} {'5 %':>11} {'95 %':>11}")
-    print(f"{'collapse probability':24} " + " ".join(f"{v:11.4g}" for v in prob))
+    if prob is None:
+        print(f"{'collapse probability':24} {pr.NO_COLLAPSE}")
+    else:
+        print(f"{'collapse probability':24} " + " ".join(f"{v:11.4g}" for v in prob))
     cells = ("inf (hinge)" if math.isinf(v) else f"{v * 1e3:.4g}" for v in defl)
     print(f"{'tip deflection [mm]':24} " + " ".join(f"{c:>11}" for c in cells))
     print("\nmean: posterior predictive; 5 %, 95 %: the 90 % interval over the posterior draws")
