@@ -53,24 +53,17 @@ from 4 g; Q_max is 19.0 g there), one sweep per specimen:
     bare threshold; with the default resolution (0.05) the simulator draws the
     wider law the model assumes, so both settings can be checked exactly.
 
-    The model still samples each specimen's factor f_s inside the observed
-    *load* bracket (``_specimen_collapse_factors``), and through
-    s_s = smoothmax(1, f_s) it could move the deflections. That part of the
-    model is no generative law under this collapse law (the bracket comes from
-    d, not from f_s), so the design keeps it inert: everted tubes, and a step
-    plan that ends below the hinge, at moment fraction 18 g / Q_max = 0.947 <=
-    :data:`HINGE_MARGIN`. Every f_s the model can sample is then below 0.95, and
-    s_s - 1 <= 0.005 softplus(-10) = 2.3e-7 changes no deflection by more than
-    2.5e-6 of itself (at the last step, where d log h / d log xi = 11). The
-    posterior then factorises: (collapse_factor, collapse_scatter, f_s) is its
-    prior truncated to the brackets and touches nothing else, and is not
-    ranked; the simulator does not draw f_s (it would have no effect); modulus,
-    the threshold, its scatter and sigma see exactly the simulator's
+    Every simulated specimen is a threshold specimen, so the model gives it no
+    collapse factor: its bracket enters once, through the threshold, and its
+    deflections follow the plain wrinkling law (scale 1), as simulated. The step
+    plan still ends below the hinge, at moment fraction 18 g / Q_max = 0.947 <=
+    :data:`HINGE_MARGIN`, so no held step sits at the model's capped hinge.
+    modulus, the threshold, its scatter and sigma see exactly the simulator's
     likelihood, and are ranked.
 
-    A sweep that reaches the end of the plan without collapsing would leave the
-    model an open bracket (f_s > last held, possibly above 1, where s_s moves
-    the deflections): such datasets are rejected (below).
+    A sweep that reaches the end of the plan without collapsing leaves an open
+    threshold bracket, which the model handles; such datasets are still rejected
+    (below), which keeps the ranks uniform and the design as it was measured.
 
 Rejected datasets
 -----------------
@@ -132,7 +125,8 @@ from evertcal.datasets.schema import STANDARD_GRAVITY
 from evertcal.forward import collapse_load, tip_deflection
 from scipy import stats
 
-from .model import SMOOTH, THRESHOLD_RESOLUTION, Settings
+from .draws import smoothmax1
+from .model import THRESHOLD_RESOLUTION, Settings
 from .priors import PRIORS
 
 __all__ = [
@@ -311,10 +305,6 @@ def _prior(name: str):
     return PRIORS[name].scipy()
 
 
-def _smoothmax1(f):
-    return 1.0 + SMOOTH * np.logaddexp(0.0, (np.asarray(f) - 1.0) / SMOOTH)
-
-
 def draw_parameters(design: Design, rng: np.random.Generator) -> dict:
     """One draw of every parameter the simulator needs, from the model's priors.
 
@@ -345,7 +335,7 @@ def draw_parameters(design: Design, rng: np.random.Generator) -> dict:
         value = out[group][construction] * math.exp(rng.normal(0.0, spread))
         sp = {"construction": construction, "specimen": name, "modulus": e_s}
         if load_law:
-            sp.update(collapse_factor=value, scale=float(_smoothmax1(value)))
+            sp.update(collapse_factor=value, scale=float(smoothmax1(value)))
         else:
             sp.update(threshold=value, scale=1.0)  # f_s stays below the hinge: see the docstring
         specimens.append(sp)

@@ -70,7 +70,7 @@ __all__ = [
 ]
 
 SCENES = ("load_sweep", "length_sweep", "pressure_sweep", "profile", "obstacle")
-"""The five kinds of experiment in the seed (see DESIGN.md, "Scenes in the seed")."""
+"""The five kinds of experiment in the seed (the seed's set-ups, Methods)."""
 
 CONSTRUCTIONS = ("everted", "straight")
 """Everted tubes (with an inner tail back to the reel) and plain straight inflated beams."""

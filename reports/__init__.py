@@ -1,1 +1,4 @@
-"""placeholder."""
+"""Validation and benchmark reports (HTML and figures) built from saved runs.
+
+Layer: reports <- calib <- datasets <- forward; nothing below imports it.
+"""

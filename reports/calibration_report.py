@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..calib.draws import group_factor, has_collapse, specimen_factor
+from ..calib.draws import group_factor, has_collapse, smoothmax1, specimen_factor
 from . import plots
 from .forward_report import forward_section, plot_error_curve, plot_error_vs_time
 from .html import Figures, page, table
@@ -182,19 +182,13 @@ def _draw_index(post, max_draws: int = MAX_DRAWS, seed: int = 0) -> np.ndarray:
     return np.sort(np.random.default_rng(seed).choice(n, size=max_draws, replace=False))
 
 
-def _wrinkle_scale(f) -> np.ndarray:
-    from evertcal.calib.model import SMOOTH
-
-    return 1.0 + SMOOTH * np.logaddexp(0.0, (np.asarray(f, dtype=float) - 1.0) / SMOOTH)
-
-
 def _typical(tree, material: str, construction: str) -> tuple[np.ndarray, np.ndarray]:
     """Draws of the typical specimen's modulus E (Pa) and wrinkle scale s of a group."""
     post = tree["posterior"]
     idx = _draw_index(post)
     E = _flat(post["modulus"].sel(material=material), idx)
     cf = group_factor(post.to_dataset(), material, construction, idx)
-    return E, (np.ones(E.size) if cf is None else _wrinkle_scale(cf))
+    return E, (np.ones(E.size) if cf is None else smoothmax1(cf))
 
 
 def _fixed(ds, rows: np.ndarray, name: str) -> float:
@@ -388,7 +382,7 @@ def _obstacle_section(tree, ds, out: Path, figs: Figures, run_name: str) -> str:
             else:
                 E = _flat(post["modulus"].sel(material=m), idx)
             f = specimen_factor(post.to_dataset(), spec, idx)
-            s = np.ones(Q.size) if f is None else _wrinkle_scale(f)
+            s = np.ones(Q.size) if f is None else smoothmax1(f)
             L, p = ob["length"][j], ob["pressure"][j]
             R, t = ob["radius"][j], ob["thickness"][j]
             x = np.linspace(0.0, L, 60)

@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import re
+import os
 from pathlib import Path
 
 import pytest
 from evertcal.datasets import reported, reported_value
 from evertcal.datasets.seed import COLUMNS, conditions, implied_collapse_factors
 
-SEED_TEXT = Path("/work/shared/seed/000_328b1b0d8100a239.txt")
+# the seed's LaTeX, in the shared folder beside the repository (or where EVERTCAL_SEED_TEXT says)
+SEED_TEXT = Path(
+    os.environ.get(
+        "EVERTCAL_SEED_TEXT",
+        Path(__file__).resolve().parents[3] / "shared" / "seed" / "000_328b1b0d8100a239.txt",
+    )
+)
 
 
 def test_columns_and_keys():

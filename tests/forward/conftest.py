@@ -1,6 +1,6 @@
 """Shared fixtures for the forward-model tests: an independent high-precision reference.
 
-The reference is written here from the model's definition (DESIGN.md; seed eqs. 1, 2
+The reference is written here from the model's definition (seed eqs. 1, 2
 and 8) and shares no code with ``evertcal.forward``. It works in phi = pi - theta0,
 where the wrinkle relation (seed eq. 2) is explicit:
 

@@ -1,4 +1,4 @@
-"""``evertcal.forward`` imports and computes with numpy and scipy alone (DESIGN.md, STYLE.md).
+"""``evertcal.forward`` imports and computes with numpy and scipy alone (the physics layer's contract).
 
 Each check runs in a fresh interpreter, where the heavier packages are made
 unimportable by ``sys.modules[name] = None`` before anything else is imported.
@@ -24,7 +24,7 @@ from evertcal.forward import (
 REPO = Path(__file__).resolve().parents[2]
 EPS = np.finfo(np.float64).eps
 
-# pymc, pytensor, arviz and numba (issue 2), and the other packages of the upper layers
+# pymc, pytensor, arviz and numba, and the other packages of the upper layers
 BLOCKED = ("pymc", "pytensor", "arviz", "numba", "nutpie", "xarray", "pandas", "matplotlib", "pint")
 
 R, T, P, E, L = 0.0127, 50.8e-6, 10.34e3, 227e6, 0.357

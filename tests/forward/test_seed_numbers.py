@@ -1,4 +1,4 @@
-"""The seed's model-derived numbers (issue 2, section 4).
+"""The seed's model-derived numbers.
 
 Seed conditions: R = 1.27 cm, t = 0.0508 mm (2 mil), p = 10.34 kPa, L = 0.357 m,
 Q = 0.155 N (15.8 g), E = 227 MPa (LDPE). The seed reports a "theoretical maximum

@@ -1,4 +1,4 @@
-"""Stiff and extreme cases (issue 2, section 3), and the numpy path against the numba path.
+"""Stiff and extreme cases, and the numpy path against the numba path.
 
 Each input across many decades; Q -> 0 down to subnormals; xi_L -> pi from below down to
 Q / Q_max = 1 - 1e-13; float32 inputs. None gives NaN, nothing below collapse gives inf,

@@ -2,7 +2,7 @@
 
 Issue 2: a non-positive or non-finite length, pressure, radius, thickness or modulus
 raises ValueError naming the parameter, its value, the allowed range and the unit.
-STYLE.md: a wrong kind of object gets a TypeError.
+A wrong kind of object gets a TypeError.
 """
 
 import re
