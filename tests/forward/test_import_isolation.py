@@ -1,4 +1,4 @@
-"""``evertcal.forward`` imports and computes with numpy and scipy alone (the physics layer's contract).
+"""``evertcal.forward`` imports and computes with numpy and scipy alone (the layer contract).
 
 Each check runs in a fresh interpreter, where the heavier packages are made
 unimportable by ``sys.modules[name] = None`` before anything else is imported.
