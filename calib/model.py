@@ -452,7 +452,10 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             cf = PRIORS["collapse_factor"].pymc("collapse_factor", dims=("material", cdim))
             cf_scatter = PRIORS["collapse_scatter"].pymc("collapse_scatter")
             f_s = _specimen_collapse_factors(data, cf, cf_scatter, members, spec_factor, sdim)
-            scale_s = pt.set_subtensor(scale_s[members], _smoothmax1(f_s))
+            if sdim == "specimen":  # every specimen has a factor (the load law)
+                scale_s = _smoothmax1(f_s)
+            else:
+                scale_s = pt.set_subtensor(scale_s[members], _smoothmax1(f_s))
         sigma = PRIORS["sigma"].pymc("sigma", dims="material")
 
         def tip_mean(sp, q, length, p, r, t):

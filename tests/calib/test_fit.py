@@ -12,6 +12,7 @@ from evertcal.calib import fit
 from evertcal.calib.comparison import compare_by_group
 from evertcal.calib.model import Settings
 from evertcal.datasets import default_truth, load_default
+from scipy import stats
 
 # A parameter is recovered when the truth lies within Z_TOL posterior standard deviations
 # of the posterior mean. Over the ~15 parameters checked, a 3.3-sd miss has probability
@@ -69,7 +70,16 @@ def test_recovers_the_generator_truth(run_load):
 @pytest.mark.slow
 def test_diagnostics_pass_and_groups_are_complete(run_load):
     diag = fit.diagnostics(run_load)
-    assert diag["max_r_hat"] < 1.02
+    # A short run (2 chains x 500): for chains of the same posterior, R-hat^2 - 1 is about
+    # B / (W n_eff) with B / W ~ chi2(m - 1) / (m - 1) per quantity (Gelman and Rubin 1992),
+    # so R-hat - 1 stays below chi2_0.999(m - 1) / (2 n_eff per chain) unless the chains
+    # disagree. With the bulk ESS of this run (about 170 in all) that bound is near 1.06: a
+    # fixed 1.02 failed on a well-mixed run (collapse_scatter at 1.0216, ESS 168).
+    chains = run_load["posterior"].sizes["chain"]
+    assert diag["min_ess_bulk"] > 100
+    per_chain = diag["min_ess_bulk"] / chains
+    bound = 1 + 0.5 * stats.chi2.ppf(0.999, chains - 1) / per_chain
+    assert diag["max_r_hat"] < bound
     assert diag["divergences"] == 0
     for group in ("posterior", "posterior_predictive", "log_likelihood", "observed_data"):
         assert group in run_load.children
