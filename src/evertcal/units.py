@@ -8,6 +8,7 @@ tip loads are often given as hung masses ("15.8 g").
 
 from __future__ import annotations
 
+import math
 from functools import cache
 
 __all__ = ["KINDS", "parse"]
@@ -18,6 +19,8 @@ KINDS = {
     "length": ("[length]", "m", "0.357m"),
     "pressure": ("[pressure]", "Pa", "10.34kPa"),
 }
+# as the data loader says it (evertcal.datasets.schema)
+_MIL_HINT = " (pint reads 'mil' as a milliradian; use 'thou')"
 
 
 @cache
@@ -43,22 +46,37 @@ def parse(text: str, kind: str, name: str) -> float:
     Raises
     ------
     ValueError
-        If the text does not parse, has no unit, or has a unit of another kind.
+        If the text does not parse, has no unit, has a unit of another kind, or is not
+        finite.
     """
-    import pint
-
     dim, si, example = KINDS[kind]
     ureg = _registry()
+    cannot = f"{name}: cannot read {text!r} as a {kind} (try e.g. {example})"
     try:
         q = ureg.Quantity(text.strip())
-    except (pint.errors.PintError, ValueError, TypeError, AttributeError, SyntaxError):
-        raise ValueError(f"{name}: cannot read {text!r} as a {kind} (try e.g. {example})") from None
-    if not isinstance(q, ureg.Quantity) or q.dimensionless:
+    except Exception:
+        # pint evaluates the text as an expression: besides its own errors that can be a
+        # ZeroDivisionError ("1N/0"), a tokenize.TokenError ("(1"), an OverflowError
+        # ("1N**1000") and more; every one of them is an unreadable quantity
+        raise ValueError(cannot) from None
+    if not isinstance(q, ureg.Quantity):
         raise ValueError(f"{name}: {text!r} has no unit; give one, e.g. {example}")
-    if kind == "force" and q.check("[mass]"):
-        q = q * ureg.standard_gravity
-    if not q.check(dim):
-        raise ValueError(
-            f"{name}: {text!r} is not a {kind} (its unit is {q.units:~}); e.g. {example}"
-        )
-    return float(q.to(si).magnitude)
+    try:
+        angle = q.check("[]") and str(q.units) != "dimensionless"
+        if q.dimensionless and not angle:
+            raise ValueError(f"{name}: {text!r} has no unit; give one, e.g. {example}")
+        if kind == "force" and q.check("[mass]"):
+            q = q * ureg.standard_gravity
+        if not q.check(dim):
+            hint = _MIL_HINT if "mil" in {u for u, _ in q.unit_items()} else ""
+            raise ValueError(
+                f"{name}: {text!r} is not a {kind} (its unit is {q.units:~}){hint}; e.g. {example}"
+            )
+        value = float(q.to(si).magnitude)
+    except ValueError:
+        raise
+    except Exception:
+        raise ValueError(cannot) from None  # e.g. an OverflowError converting 2**2000
+    if not math.isfinite(value):
+        raise ValueError(f"{name}: {text!r} is not a finite {kind}; e.g. {example}")
+    return value
