@@ -33,6 +33,8 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from evertcal.jsonout import write as write_json
+
 from . import sweep as sw
 
 __all__ = ["grid_of_size", "main", "run", "synthetic_run"]
@@ -233,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     path = Path(args.out)
     path.mkdir(parents=True, exist_ok=True)
     target = path / "bench_sweep.json"
-    target.write_text(json.dumps(results, indent=1) + "\n")
+    write_json(results, target)
     scaling = results["scaling"]
     print(f"throughput, 1 worker   {scaling['one']['evaluations_per_second']:.3g} evaluations/s")
     print(f"throughput, 2 workers  {scaling['two']['evaluations_per_second']:.3g} evaluations/s")

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
+
+from evertcal.jsonout import write as write_json
 
 from .html import page, table
 
@@ -127,7 +127,8 @@ def forward_section(results: dict, img_prefix: str = "") -> list[tuple[str, str]
                 s["scene"],
                 s["at"],
                 f"{s['seed_m']:.4g}",
-                f"{s['comer']:.4g}",
+                # unbounded under eq. 1: inf, or null in a saved benchmark's strict JSON
+                "inf" if s["comer"] is None else f"{s['comer']:.4g}",
                 f"{s['seed-eq8']:.4g}",
                 f"{100 * s['seed-eq8_rel_diff']:+.1f} %",
             ]
@@ -164,9 +165,7 @@ def write(results: dict, out: Path) -> Path:
     """Write JSON, figures and index.html for the forward benchmark into ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "bench_forward.json.tmp"
-    tmp.write_text(json.dumps(results, indent=1) + "\n")
-    os.replace(tmp, out / "bench_forward.json")
+    write_json(results, out / "bench_forward.json")
     plot_error_vs_time(results, out / "forward_error_vs_time.png")
     plot_error_curve(results, out / "forward_error_curve.png")
     html = page("evertcal: forward model benchmark", forward_section(results))

@@ -17,6 +17,8 @@ import sys
 from pathlib import Path
 
 from . import __version__
+from .jsonout import dumps
+from .jsonout import write as write_json
 from .units import parse
 
 __all__ = ["main"]
@@ -71,7 +73,9 @@ def _cmd_forward(args) -> int:
     margin = float(fw.collapse_margin(args.load, args.length, args.pressure, args.radius))
     out = {
         "tip_deflection": {"value": y, "unit": "m"},
-        "tip_slope": {"value": slope, "unit": "rad"},
+        # dy/dx at the tip, and its angle arctan(dy/dx) (pi/2 for an infinite slope)
+        "tip_slope": {"value": slope, "unit": "1"},
+        "tip_angle": {"value": math.atan(slope), "unit": "rad"},
         "root_stress": {"value": stress, "unit": "Pa"},
         "collapse_load": {"value": qmax, "unit": "N"},
         "collapse_margin": {"value": margin, "unit": "1"},
@@ -79,13 +83,14 @@ def _cmd_forward(args) -> int:
         "collapsed": bool(margin <= 0),
     }
     if args.json:
-        print(json.dumps(out, indent=1, allow_nan=True).replace("Infinity", '"inf"'))
+        print(dumps(out))
         return 0
     print(f"law              {args.law}")
     if margin <= 0:
         print(f"COLLAPSED: the load exceeds Q_max = {qmax:.4g} N by {-100 * margin:.1f} %")
     print(f"tip deflection   {y * 1e3:.4g} mm")
-    print(f"tip slope        {slope:.4g} rad ({slope * 57.29577951308232:.3g} deg)")
+    # the slope is dy/dx; its angle is arctan of it (90 deg for an infinite slope)
+    print(f"tip slope        {slope:.4g} (angle {math.degrees(math.atan(slope)):.3g} deg)")
     print(f"root stress      {stress / 1e6:.4g} MPa")
     print(f"collapse load    {qmax:.4g} N (Q_max = pi p R^3 / L)")
     print(f"margin           {100 * margin:.2f} % of the collapse moment in reserve")
@@ -100,7 +105,7 @@ def _cmd_bench(args) -> int:
         results = bench_forward.run(quick=args.quick, progress=progress)
         index = forward_report.write(results, Path(args.out))
         if args.json:
-            print(json.dumps(results["accuracy"], indent=1))
+            print(dumps(results["accuracy"]))
             return 0
         _print_forward_bench(results)
         print(f"\nreport: {index}")
@@ -122,9 +127,9 @@ def _cmd_bench(args) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         path = out / f"bench_{args.what}.json"
-        path.write_text(json.dumps(results, indent=1) + "\n")
+        write_json(results, path)
         if args.json:
-            print(json.dumps(results, indent=1))
+            print(dumps(results))
             return 0
         show(results)
         print(f"\nresults: {path}")
@@ -270,7 +275,7 @@ def _cmd_calibrate(args) -> int:
             "excluded_rows": int(sum(excluded.values())),
             "output": str(out),
         }
-        print(json.dumps(doc, indent=1))
+        print(dumps(doc))
     else:
         _print_summary(params, diag, excluded)
         print(f"\nrun written to {out}")
@@ -292,7 +297,7 @@ def _cmd_compare(args) -> int:
 
         result["by_group"] = compare_by_group(runs)
     if args.json:
-        print(json.dumps(result, indent=1))
+        print(dumps(result))
         return 0
     print("PSIS-LOO on the collapse observations (higher elpd is better)")
     head = ("elpd_loo", "p_loo", "elpd_diff", "dse", "weight", "max k")

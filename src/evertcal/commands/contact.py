@@ -9,8 +9,9 @@ pose, and the deflection profile at the seed's marker positions, each with its
 
 from __future__ import annotations
 
-import json
 import math
+
+from evertcal.jsonout import dumps
 
 __all__ = ["register"]
 
@@ -181,7 +182,7 @@ def _cmd_contact(args) -> int:
     )
     doc = to_json(ds)
     if args.json:
-        print(json.dumps(doc, indent=1))
+        print(dumps(doc))
     else:
         _print_human(doc, ds)
     for w in doc["warnings"]:

@@ -15,6 +15,7 @@ import math
 import sys
 
 from evertcal.cli import _add_beam_args, _quantity
+from evertcal.jsonout import dumps
 
 __all__ = ["register"]
 
@@ -155,7 +156,7 @@ def _cmd_predict(args) -> int:
             "collapse_law": str(row["collapse_law"].item()),
             "draws": _draws(ds),
         }
-        print(json.dumps(doc, indent=1, allow_nan=False))
+        print(dumps(doc))
         _warn(warnings)
         return 0
     _header(args, str(row["collapse_law"].item()), _draws(ds), given)
@@ -209,7 +210,7 @@ def _cmd_allowable(args) -> int:
             "collapse_law": ds.attrs["collapse_law"],
             "draws": _draws(ds),
         }
-        print(json.dumps(doc, indent=1, allow_nan=False))
+        print(dumps(doc))
         _warn(warnings)
         return 0
     _header(args, ds.attrs["collapse_law"], _draws(ds), given)

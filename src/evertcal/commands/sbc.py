@@ -15,9 +15,11 @@ The default size runs in CI (20 replications per law of 3-4 short sweeps,
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
+
+from evertcal.jsonout import dumps
+from evertcal.jsonout import write as write_json
 
 __all__ = ["register", "write_outputs"]
 
@@ -124,7 +126,7 @@ def _cmd_sbc(args) -> int:
             executor.shutdown(cancel_futures=True)
     index = write_outputs(results, Path(args.out))
     if args.json:
-        print(json.dumps(results, indent=1, allow_nan=True))
+        print(dumps(results))
     else:
         for law, res in results.items():
             print(_text_summary(law, res))
@@ -250,9 +252,7 @@ def write_outputs(results: dict[str, dict], out: Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     figures = {}
     for law, res in results.items():
-        (out / f"sbc_{law}.json").write_text(
-            json.dumps(res, indent=1, allow_nan=True) + "\n", encoding="utf-8"
-        )
+        write_json(res, out / f"sbc_{law}.json")
         figures[law] = f"sbc_{law}_ecdf.png"
         _ecdf_figure(res, out / figures[law])
     index = out / "sbc.html"
