@@ -19,9 +19,14 @@ k-hat. :func:`diagnostics` reports that R-hat does not apply to them.
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import json
+import math
 import os
-import tempfile
+import signal
+import sys
+import threading
 import time
 import warnings
 from datetime import UTC, datetime
@@ -29,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 import xarray as xr
+
+from evertcal.atomic import atomic_path
 
 from . import approx
 from .model import ModelData, Settings, build_model, prepare
@@ -38,6 +45,7 @@ __all__ = [
     "RunError",
     "approximation",
     "calibrate",
+    "check_finite",
     "compare",
     "diagnostics",
     "load_run",
@@ -73,6 +81,49 @@ NUTPIE_OPTIONS = {"adaptation": "low_rank"}
 
 class RunError(ValueError):
     """A saved run is unreadable, from another version, or does not match its data."""
+
+
+class _InterruptGuard:
+    """Notice a SIGINT (Ctrl-C) even where a sampler swallows its KeyboardInterrupt.
+
+    PyMC's and nutpie's samplers catch the KeyboardInterrupt of a Ctrl-C and return the
+    draws made so far, which look like a finished run (with fewer draws, some NaN). While
+    the guard is active a SIGINT is recorded before the usual KeyboardInterrupt is
+    raised; :meth:`check` then raises KeyboardInterrupt if one came, and an exception that
+    escapes after one (a sampler failing on its aborted state) becomes KeyboardInterrupt.
+    Outside the main thread signals cannot be caught, and the guard only checks.
+    """
+
+    def __init__(self):
+        self.seen = False
+        self._previous = None
+        self._installed = False
+
+    def _handler(self, signum, frame):
+        self.seen = True
+        if callable(self._previous):
+            self._previous(signum, frame)  # Python's default raises KeyboardInterrupt
+        else:
+            raise KeyboardInterrupt
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.getsignal(signal.SIGINT)
+            signal.signal(signal.SIGINT, self._handler)
+            self._installed = True
+        return self
+
+    def __exit__(self, kind, value, tb):
+        if self._installed:
+            signal.signal(signal.SIGINT, self._previous)
+        if kind is not None and self.seen and not issubclass(kind, KeyboardInterrupt):
+            raise KeyboardInterrupt from value
+        return False
+
+    def check(self) -> None:
+        """Raise KeyboardInterrupt if a SIGINT came while the guard was active."""
+        if self.seen:
+            raise KeyboardInterrupt
 
 
 def _version() -> str:
@@ -112,19 +163,20 @@ def calibrate(
         approximate method of :mod:`evertcal.calib.approx` for a quick look (Laplace
         at the mode, mean-field or full-rank ADVI, SMC where the model allows it).
     progress : bool
-        Show the sampler's progress bar.
+        Show the sampler's progress bar (on stderr: stdout is for results).
     options : dict, optional
         Options of an approximate method (see :data:`evertcal.calib.approx.OPTIONS`);
         NUTS takes none.
 
     Raises
     ------
+    KeyboardInterrupt
+        On a Ctrl-C (SIGINT) at any stage, also where the sampler itself would have
+        stopped quietly and returned the draws made so far: nothing is returned.
     evertcal.calib.approx.ApproximationError
         An approximate method does not apply to the model (SMC with ``pm.Flat``
         variables) or failed on it.
     """
-    import pymc as pm
-
     start = time.perf_counter()
     settings = settings or Settings()
     for name, value, low in (("draws", draws, 1), ("tune", tune, 0), ("chains", chains, 1)):
@@ -134,8 +186,43 @@ def calibrate(
         raise ValueError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
     if options is not None and sampler in NUTS_SAMPLERS:
         raise ValueError(f"options are for the approximate methods, not sampler {sampler!r}")
+    with _InterruptGuard() as guard:
+        tree, record, data, inference_s = _fit(
+            ds, settings, draws, tune, chains, seed, sampler, progress, options, guard
+        )
+    inference_s -= start
+    _move_collapse_loglik(tree, data)
+    if "constant_data" not in tree.children:  # as nutpie's runs have it, empty here
+        tree["constant_data"] = xr.DataTree(xr.Dataset())
+    tree["evertcal_data"] = xr.DataTree(_plain(ds))
+    # wall times: data to model to draws (compilation included), and the whole call
+    record |= {"inference_s": inference_s, "wall_s": time.perf_counter() - start}
+    tree.attrs.update(
+        {
+            "schema": SCHEMA,
+            "evertcal_version": _version(),
+            "settings": json.dumps(settings.to_dict()),
+            "data_source": str(ds.attrs.get("source", "")),
+            "data_sha256": str(ds.attrs.get("sha256", "")),
+            "sampler": json.dumps(record),
+            "excluded_rows": json.dumps(data.excluded),
+            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        }
+    )
+    return tree
+
+
+def _fit(ds, settings, draws, tune, chains, seed, sampler, progress, options, guard):
+    """Build the model, sample it and add the log-likelihood and posterior predictive.
+
+    Returns the tree, the sampler record, the model data and the time the draws were
+    done (``time.perf_counter()``). Progress bars go to stderr, never into stdout.
+    """
+    import pymc as pm
+
     data = prepare(ds)
     model = build_model(data, settings)
+    guard.check()
     record = {"sampler": sampler, "draws": draws, "tune": tune, "chains": chains, "seed": seed}
     kwargs = {}
     if sampler == "pymc":
@@ -145,7 +232,8 @@ def calibrate(
         # (specimen effects against their population): on the bundled data it cut the
         # leapfrog steps per draw from about 90 to 15 at equal ESS, with 0 divergences
         kwargs = {"nuts": NUTPIE_OPTIONS, "cores": os.cpu_count() or 1}  # PyMC halves it
-    with warnings.catch_warnings():
+    # PyMC's rich progress bar writes to stdout, which is for results (--json)
+    with warnings.catch_warnings(), contextlib.redirect_stdout(sys.stderr):
         # PyMC's first warm-up trajectories can overflow numpy in its kinetic energy
         # (a divergent step, counted as such); that is not an error of the run
         warnings.filterwarnings("ignore", "overflow encountered", RuntimeWarning)
@@ -173,7 +261,10 @@ def calibrate(
                 progressbar=progress,
                 **kwargs,
             )
-        inference_s = time.perf_counter() - start
+        # on Ctrl-C the samplers return the draws made so far: that is not a run
+        guard.check()
+        _check_complete(tree, record)
+        done = time.perf_counter()
         observed = [rv.name for rv in model.observed_RVs]
         pm.compute_log_likelihood(tree, model=model, var_names=observed, progressbar=False)
         pm.sample_posterior_predictive(
@@ -184,25 +275,17 @@ def calibrate(
             random_seed=seed,
             progressbar=False,
         )
-    _move_collapse_loglik(tree, data)
-    if "constant_data" not in tree.children:  # as nutpie's runs have it, empty here
-        tree["constant_data"] = xr.DataTree(xr.Dataset())
-    tree["evertcal_data"] = xr.DataTree(_plain(ds))
-    # wall times: data to model to draws (compilation included), and the whole call
-    record |= {"inference_s": inference_s, "wall_s": time.perf_counter() - start}
-    tree.attrs.update(
-        {
-            "schema": SCHEMA,
-            "evertcal_version": _version(),
-            "settings": json.dumps(settings.to_dict()),
-            "data_source": str(ds.attrs.get("source", "")),
-            "data_sha256": str(ds.attrs.get("sha256", "")),
-            "sampler": json.dumps(record),
-            "excluded_rows": json.dumps(data.excluded),
-            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-        }
-    )
-    return tree
+        guard.check()
+    return tree, record, data, done
+
+
+def _check_complete(tree: xr.DataTree, record: dict) -> None:
+    """Refuse a NUTS result with fewer draws than asked for (a sampler that was stopped)."""
+    if record.get("approximate"):
+        return
+    got = tree["posterior"].sizes.get("draw", 0) if "posterior" in tree.children else 0
+    if got != record["draws"]:
+        raise KeyboardInterrupt(f"the sampler returned {got} of {record['draws']} draws")
 
 
 def _plain(ds: xr.Dataset) -> xr.Dataset:
@@ -234,23 +317,42 @@ def _netcdf_safe(tree: xr.DataTree) -> xr.DataTree:
     return out
 
 
+def check_finite(tree: xr.DataTree, source: str = "the run") -> None:
+    """Raise RunError naming the first posterior variable that holds NaN or infinity."""
+    if "posterior" not in tree.children:
+        raise RunError(f"{source}: has no posterior group")
+    post = tree["posterior"]
+    for name in post.data_vars:
+        values = post[name].values
+        if values.dtype.kind == "f" and not np.isfinite(values).all():
+            bad = int(np.size(values) - np.isfinite(values).sum())
+            raise RunError(
+                f"{source}: the posterior of {name!r} holds {bad} NaN or infinite values of "
+                f"{np.size(values)} (an interrupted or failed sampler?); refit"
+            )
+
+
 def save_run(tree: xr.DataTree, path) -> Path:
-    """Write the run to ``path`` (netCDF-4) atomically: a failure leaves any old file intact."""
+    """Write the run to ``path`` (netCDF-4) atomically: a failure leaves any old file intact.
+
+    A run whose posterior holds NaN is refused (RunError): :func:`load_run` would refuse
+    it. The file's mode is 0666 less the umask, and temporary files of earlier writes to
+    ``path`` that were killed are removed (:mod:`evertcal.atomic`).
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    check_finite(tree, str(path))
+    with atomic_path(path) as tmp:
         _netcdf_safe(tree).to_netcdf(tmp, engine="h5netcdf")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 
 def load_run(path, data: xr.Dataset | None = None) -> xr.DataTree:
-    """Read a saved run and check its schema, and its data hash if ``data`` is given."""
+    """Read a saved run and check it; return it as a DataTree.
+
+    Checks the schema and attributes, that the posterior holds no NaN or infinity, and
+    the data hash if ``data`` is given. Any of these failing, or a file that cannot be
+    read at all (damaged, not netCDF), raises :class:`RunError`.
+    """
     path = Path(path)
     if not path.exists():
         raise RunError(f"{path}: no such run file")
@@ -259,8 +361,10 @@ def load_run(path, data: xr.Dataset | None = None) -> xr.DataTree:
         # the same path from its cache
         with xr.open_datatree(path, engine="h5netcdf") as handle:
             tree = handle.load()
-    except (OSError, ValueError) as err:
-        raise RunError(f"{path}: not a readable run file ({err})") from None
+    except Exception as err:
+        # a damaged file fails anywhere in h5py/h5netcdf/xarray: OSError, KeyError,
+        # ValueError, TypeError... each is an unreadable run
+        raise RunError(f"{path}: not a readable run file ({type(err).__name__}: {err})") from None
     if tree.attrs.get("schema") != SCHEMA:
         raise RunError(
             f"{path}: schema {tree.attrs.get('schema')!r}, expected {SCHEMA!r} "
@@ -269,6 +373,7 @@ def load_run(path, data: xr.Dataset | None = None) -> xr.DataTree:
     for key in ("settings", "evertcal_version", "created_utc"):
         if key not in tree.attrs:
             raise RunError(f"{path}: attribute {key!r} is missing")
+    check_finite(tree, str(path))
     if data is not None and data.attrs.get("sha256") != tree.attrs.get("data_sha256"):
         raise RunError(
             f"{path}: fitted to data with SHA-256 {tree.attrs.get('data_sha256')!r}, "
@@ -305,10 +410,12 @@ def diagnostics(tree: xr.DataTree) -> dict:
     chains = tree["posterior"].sizes["chain"]
     ess = az.ess(tree, var_names=names, method="bulk")
     rh = float("nan")
+    # np.max / np.min, not nanmax / nanmin: one NaN R-hat or ESS makes the whole one NaN,
+    # which diagnostic_warnings reports instead of passing it by
     if info is None or chains > 1:
         rhat = az.rhat(tree, var_names=names)
-        rh = max(float(np.nanmax(rhat[v].values)) for v in names)
-    es = min(float(np.nanmin(ess[v].values)) for v in names)
+        rh = max((float(np.max(rhat[v].values)) for v in names), key=_nan_first)
+    es = min((float(np.min(ess[v].values)) for v in names), key=_nan_last)
     stats = tree["sample_stats"] if "sample_stats" in tree.children else xr.Dataset()
     div = int(stats["diverging"].values.sum()) if "diverging" in stats else 0
     out = {"max_r_hat": rh, "min_ess_bulk": es, "divergences": div}
@@ -326,12 +433,36 @@ def diagnostics(tree: xr.DataTree) -> dict:
     return out
 
 
+def _nan_first(x: float) -> float:
+    return math.inf if math.isnan(x) else x
+
+
+def _nan_last(x: float) -> float:
+    return -math.inf if math.isnan(x) else x
+
+
+def diagnostic_errors(diag: dict) -> list[str]:
+    """The diagnostics of :func:`diagnostics` that are not finite where they apply.
+
+    NaN compares false with every threshold, so a NaN R-hat or ESS would pass the
+    warnings' checks; it means the draws are not usable (NaN draws, or a chain that
+    never moved). R-hat of one approximate pseudo-chain does not apply and is not listed.
+    """
+    out = []
+    rh_applies = "do not apply" not in diag.get("note", "")
+    if rh_applies and not math.isfinite(diag["max_r_hat"]):
+        out.append(f"R-hat is {diag['max_r_hat']}: the draws hold NaN or a chain never moved")
+    if not math.isfinite(diag["min_ess_bulk"]):
+        out.append(f"bulk ESS is {diag['min_ess_bulk']}: the draws hold NaN or a chain never moved")
+    return out
+
+
 def diagnostic_warnings(diag: dict) -> list[str]:
     """Plain-language warnings for failed diagnostics (empty when all pass).
 
     An approximate run always gets one: its numbers are for a quick look, not a paper.
     """
-    out = []
+    out = [f"not usable: {e}" for e in diagnostic_errors(diag)]
     if "method" in diag:
         k = diag.get("pareto_k", float("nan"))
         shape = (
@@ -342,12 +473,12 @@ def diagnostic_warnings(diag: dict) -> list[str]:
         out.append(
             f"{diag['note']}{shape}; calibrate with NUTS (sampler 'nutpie') for final numbers"
         )
-    if diag["max_r_hat"] > THRESHOLDS["r_hat"]:
+    if math.isfinite(diag["max_r_hat"]) and diag["max_r_hat"] > THRESHOLDS["r_hat"]:
         out.append(
             f"R-hat {diag['max_r_hat']:.3f} > {THRESHOLDS['r_hat']}: chains disagree; "
             "run longer (--draws, --tune) before trusting the numbers"
         )
-    if diag["min_ess_bulk"] < THRESHOLDS["ess_bulk"]:
+    if math.isfinite(diag["min_ess_bulk"]) and diag["min_ess_bulk"] < THRESHOLDS["ess_bulk"]:
         out.append(
             f"bulk ESS {diag['min_ess_bulk']:.0f} < {THRESHOLDS['ess_bulk']}: intervals are noisy"
         )
@@ -359,15 +490,27 @@ def diagnostic_warnings(diag: dict) -> list[str]:
 
 
 def summary(tree: xr.DataTree) -> dict[str, dict]:
-    """Mean, sd and 90 % equal-tailed interval of each key parameter, in SI units."""
+    """Mean, sd and 90 % equal-tailed interval of each key parameter, in SI units.
+
+    Keys are ``name[label,label]`` with the run's labels exactly as they are (``modulus[LD
+    PE]`` and ``modulus[LDPE]`` are two keys); the data loader refuses labels that would
+    print alike.
+    """
     import arviz as az
 
     names = [v for v in KEY_PARAMETERS if v in tree["posterior"]]
     table = az.summary(tree, var_names=names, ci_prob=0.9, ci_kind="eti", round_to="none")
+    keys = parameter_names(tree, names)
+    if len(keys) != len(table):
+        raise AssertionError(f"{len(keys)} parameter names for {len(table)} summary rows")
     out = {}
-    for label, row in table.iterrows():
-        name = str(label).replace(" ", "")
+    for (label, row), name in zip(table.iterrows(), keys, strict=True):
+        # the same element in the same order as ArviZ's row (its label, spaces aside)
+        if str(label).replace(" ", "") != name.replace(" ", ""):
+            raise AssertionError(f"summary row {label!r} is not {name!r}")
         base = name.split("[")[0]
+        if name in out:
+            raise RunError(f"two parameters print as {name!r}: refit with distinct labels")
         out[name] = {
             "mean": float(row["mean"]),
             "sd": float(row["sd"]),
@@ -377,6 +520,21 @@ def summary(tree: xr.DataTree) -> dict[str, dict]:
             "r_hat": float(row["r_hat"]),
             "ess_bulk": float(row["ess_bulk"]),
         }
+    return out
+
+
+def parameter_names(tree: xr.DataTree, names) -> list[str]:
+    """``name`` or ``name[label,...]`` per element of each posterior variable, in C order."""
+    post = tree["posterior"]
+    out = []
+    for v in names:
+        da = post[v]
+        dims = [d for d in da.dims if d not in ("chain", "draw")]
+        if not dims:
+            out.append(v)
+            continue
+        for index in itertools.product(*(da[d].values.tolist() for d in dims)):
+            out.append(f"{v}[{','.join(str(x) for x in index)}]")
     return out
 
 

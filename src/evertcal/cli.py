@@ -234,19 +234,47 @@ def _print_summary(params: dict, diag: dict, excluded: dict) -> None:
 
 
 def _cmd_calibrate(args) -> int:
+    from evertcal.atomic import check_writable
+
+    out = Path(args.out)
+    before = _file_identity(out)
+    try:
+        # an unusable --out is found now, not after the sampling
+        check_writable(out)
+        return _calibrate(args, out)
+    except KeyboardInterrupt:
+        if _file_identity(out) != before:
+            # the rename had happened when the Ctrl-C came: the run there is complete
+            said = f"interrupted after the run was written to {out}"
+        else:
+            kept = f"; the existing {out} is untouched" if before else ""
+            said = f"interrupted; nothing written{kept}"
+        print(f"\nevertcal calibrate: {said}", file=sys.stderr, flush=True)
+        return 130
+
+
+def _file_identity(path: Path):
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size)
+
+
+def _calibrate(args, out: Path) -> int:
     from evertcal.calib import fit
     from evertcal.calib.model import Settings
     from evertcal.datasets import load
 
     ds = load(args.data, materials=args.materials)
     settings = Settings(collapse_law=args.collapse_law, law=args.law)
-    if not args.json:
-        print(
-            f"calibrating {ds.sizes['obs']} rows of {args.data} "
-            f"(collapse law: {args.collapse_law}, {args.chains} chains x {args.draws} draws, "
-            f"{args.sampler})",
-            file=sys.stderr,
-        )
+    print(
+        f"calibrating {ds.sizes['obs']} rows of {args.data} "
+        f"(collapse law: {args.collapse_law}, {args.chains} chains x {args.draws} draws, "
+        f"{args.sampler})",
+        file=sys.stderr,
+        flush=True,
+    )
     tree = fit.calibrate(
         ds,
         settings,
@@ -255,11 +283,14 @@ def _cmd_calibrate(args) -> int:
         chains=args.chains,
         seed=args.seed,
         sampler=args.sampler,
-        progress=not args.json,
+        progress=True,  # on stderr, under --json too
     )
-    out = fit.save_run(tree, args.out)
-    params = fit.summary(tree)
     diag = fit.diagnostics(tree)
+    errors = fit.diagnostic_errors(diag)
+    if errors:
+        raise fit.RunError(f"the run is not usable, nothing written to {out}: " + "; ".join(errors))
+    params = fit.summary(tree)
+    out = fit.save_run(tree, out)
     excluded = json.loads(tree.attrs["excluded_rows"])
     if args.json:
         doc = {
@@ -267,11 +298,8 @@ def _cmd_calibrate(args) -> int:
                 k: {f: v[f] for f in ("mean", "sd", "q05", "q95", "unit")}
                 for k, v in params.items()
             },
-            # JSON has no NaN: an approximate run has no R-hat
-            "diagnostics": {
-                k: None if isinstance(v, float) and not math.isfinite(v) else v
-                for k, v in diag.items()
-            },
+            # an approximate run has no R-hat: null, with a note
+            "diagnostics": diag,
             "excluded_rows": int(sum(excluded.values())),
             "output": str(out),
         }
@@ -284,9 +312,26 @@ def _cmd_calibrate(args) -> int:
     return 0
 
 
+def _distinct_runs(paths) -> None:
+    """Refuse the same run file given twice (under one name or two)."""
+    seen: dict = {}
+    for p in paths:
+        path = Path(p)
+        try:
+            st = path.stat()
+            key = (st.st_dev, st.st_ino)
+        except OSError:
+            key = path.resolve()
+        if key in seen:
+            same = "twice" if seen[key] == p else f"twice ({seen[key]} and {p})"
+            raise ValueError(f"the same run was given {same}: compare needs different runs")
+        seen[key] = p
+
+
 def _cmd_compare(args) -> int:
     from evertcal.calib import fit
 
+    _distinct_runs(args.runs)
     trees = [fit.load_run(p) for p in args.runs]
     laws = [fit.run_settings(t).collapse_law for t in trees]
     names = laws if len(set(laws)) == len(laws) else [str(Path(p)) for p in args.runs]
@@ -450,7 +495,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--materials", help="materials CSV with tensile_modulus_<unit>")
     p.add_argument("--collapse-law", choices=("load", "displacement"), default="load")
     p.add_argument("--law", choices=("comer", "seed-eq8"), default="comer")
-    p.add_argument("--out", required=True, help="run file to write (netCDF)")
+    p.add_argument(
+        "--out",
+        required=True,
+        help="run file to write (netCDF); checked before sampling, and an interrupted "
+        "calibration (Ctrl-C) writes nothing and leaves an existing file untouched",
+    )
     p.add_argument("--draws", type=int, default=1000)
     p.add_argument("--tune", type=int, default=1000)
     p.add_argument("--chains", type=int, default=4)
@@ -490,3 +540,6 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except ValueError as err:
         parser.exit(2, f"evertcal {args.command}: error: {err}\n")
+    except KeyboardInterrupt:
+        print(f"\nevertcal {args.command}: interrupted", file=sys.stderr, flush=True)
+        return 130
