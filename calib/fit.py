@@ -408,6 +408,13 @@ def diagnostics(tree: xr.DataTree) -> dict:
     names = [v for v in KEY_PARAMETERS if v in tree["posterior"]]
     info = approximation(tree)
     chains = tree["posterior"].sizes["chain"]
+    with warnings.catch_warnings():
+        # a chain that never moved divides 0 by 0; the NaN it gives is reported below
+        warnings.filterwarnings("ignore", "invalid value encountered", RuntimeWarning)
+        return _diagnostics(tree, names, info, chains, az)
+
+
+def _diagnostics(tree, names, info, chains, az) -> dict:
     ess = az.ess(tree, var_names=names, method="bulk")
     rh = float("nan")
     # np.max / np.min, not nanmax / nanmin: one NaN R-hat or ESS makes the whole one NaN,

@@ -78,5 +78,5 @@ def parse(text: str, kind: str, name: str) -> float:
     except Exception:
         raise ValueError(cannot) from None  # e.g. an OverflowError converting 2**2000
     if not math.isfinite(value):
-        raise ValueError(f"{name}: {text!r} is not a finite {kind}; e.g. {example}")
+        raise ValueError(f"{name} must be finite, got {text!r}; e.g. {example}")
     return value

@@ -40,18 +40,18 @@ def assert_interrupted(code, capsys, existing):
     assert sorted(p.name for p in existing.parent.iterdir()) == ["data.csv", "run.nc"]
 
 
-def test_interrupt_while_building_the_model(monkeypatch, data, existing, capsys):
+def test_interrupt_while_building_the_model(monkeypatch, short_data, existing, capsys):
 
     def build(*a, **k):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(fit, "build_model", build)
-    assert_interrupted(main(calibrate_args(data, existing)), capsys, existing)
+    assert_interrupted(main(calibrate_args(short_data, existing)), capsys, existing)
 
 
 @pytest.mark.parametrize("stage", ["tuning", "drawing"])
 def test_a_sampler_that_swallows_the_interrupt_writes_nothing(
-    monkeypatch, data, existing, capsys, stage, make_run
+    monkeypatch, short_data, existing, capsys, stage, hand_run
 ):
     import pymc as pm
 
@@ -61,22 +61,22 @@ def test_a_sampler_that_swallows_the_interrupt_writes_nothing(
             signal.raise_signal(signal.SIGINT)
         except KeyboardInterrupt:
             pass
-        return make_run(draws=0 if stage == "tuning" else max(1, draws // 2))
+        return hand_run(draws=0 if stage == "tuning" else max(1, draws // 2))
 
     monkeypatch.setattr(pm, "sample", sample)
-    assert_interrupted(main(calibrate_args(data, existing)), capsys, existing)
+    assert_interrupted(main(calibrate_args(short_data, existing)), capsys, existing)
 
 
-def test_fewer_draws_than_asked_is_never_a_run(monkeypatch, data, make_run):
+def test_fewer_draws_than_asked_is_never_a_run(monkeypatch, short_data, hand_run):
     import pymc as pm
     from evertcal.datasets import load
 
-    monkeypatch.setattr(pm, "sample", lambda **kw: make_run(draws=3))
+    monkeypatch.setattr(pm, "sample", lambda **kw: hand_run(draws=3))
     with pytest.raises(KeyboardInterrupt, match="the sampler returned 3 of 5 draws"):
-        fit.calibrate(load(data), draws=5, tune=5, progress=False)
+        fit.calibrate(load(short_data), draws=5, tune=5, progress=False)
 
 
-def test_an_error_after_the_interrupt_is_the_interrupt(monkeypatch, data, existing, capsys):
+def test_an_error_after_the_interrupt_is_the_interrupt(monkeypatch, short_data, existing, capsys):
     # a sampler failing on its aborted state (the IndexError of sample_posterior_predictive)
     import pymc as pm
 
@@ -88,25 +88,25 @@ def test_an_error_after_the_interrupt_is_the_interrupt(monkeypatch, data, existi
         raise IndexError("index 0 is out of bounds for axis 0 with size 0")
 
     monkeypatch.setattr(pm, "sample", sample)
-    assert_interrupted(main(calibrate_args(data, existing)), capsys, existing)
+    assert_interrupted(main(calibrate_args(short_data, existing)), capsys, existing)
 
 
-def test_interrupt_in_the_posterior_predictive(monkeypatch, data, existing, capsys, make_run):
+def test_interrupt_in_the_posterior_predictive(monkeypatch, short_data, existing, capsys, hand_run):
     import pymc as pm
 
     def ppc(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(pm, "sample", lambda *, draws, **kw: make_run(draws=draws))
+    monkeypatch.setattr(pm, "sample", lambda *, draws, **kw: hand_run(draws=draws))
     monkeypatch.setattr(pm, "compute_log_likelihood", lambda *a, **k: None)
     monkeypatch.setattr(pm, "sample_posterior_predictive", ppc)
-    assert_interrupted(main(calibrate_args(data, existing)), capsys, existing)
+    assert_interrupted(main(calibrate_args(short_data, existing)), capsys, existing)
 
 
-def test_interrupt_while_writing(monkeypatch, data, existing, capsys, make_run):
+def test_interrupt_while_writing(monkeypatch, short_data, existing, capsys, hand_run):
     import xarray as xr
 
-    monkeypatch.setattr(fit, "calibrate", lambda *a, **k: make_run(draws=5))
+    monkeypatch.setattr(fit, "calibrate", lambda *a, **k: hand_run(draws=5))
     real = xr.DataTree.to_netcdf
 
     def half_written(self, path, **kwargs):
@@ -116,15 +116,17 @@ def test_interrupt_while_writing(monkeypatch, data, existing, capsys, make_run):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(xr.DataTree, "to_netcdf", half_written)
-    assert_interrupted(main(calibrate_args(data, existing)), capsys, existing)
+    assert_interrupted(main(calibrate_args(short_data, existing)), capsys, existing)
 
 
-def test_interrupt_with_no_existing_run_says_nothing_written(monkeypatch, data, tmp_path, capsys):
+def test_interrupt_with_no_existing_run_says_nothing_written(
+    monkeypatch, short_data, tmp_path, capsys
+):
     monkeypatch.setattr(
         fit, "build_model", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt)
     )
     out = tmp_path / "new.nc"
-    assert main(calibrate_args(data, out)) == 130
+    assert main(calibrate_args(short_data, out)) == 130
     err = capsys.readouterr().err
     assert "evertcal calibrate: interrupted; nothing written\n" in err
     assert not out.exists()
@@ -185,9 +187,9 @@ STAGES = {
 
 @pytest.mark.slow
 @pytest.mark.parametrize("stage", list(STAGES))
-def test_real_sigint_writes_nothing(data, existing, tmp_path, stage):
+def test_real_sigint_writes_nothing(short_data, existing, tmp_path, stage):
     extra, marker, delay = STAGES[stage]
-    code, out, err = _interrupt(data, existing, tmp_path, [*extra, "--json"], marker, delay)
+    code, out, err = _interrupt(short_data, existing, tmp_path, [*extra, "--json"], marker, delay)
     assert code == 130, err
     assert out == ""
     assert f"interrupted; nothing written; the existing {existing} is untouched" in err

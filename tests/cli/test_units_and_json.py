@@ -32,8 +32,8 @@ def beam(**change):
         ("(1", r"cannot read '\(1' as a force"),  # tokenize.TokenError
         ("1N**1000", r"cannot read '1N\*\*1000' as a force"),  # OverflowError
         ("2**2000 N", r"cannot read '2\*\*2000 N' as a force"),  # int too large for a float
-        ("1e400 N", r"'1e400 N' is not a finite force"),
-        ("nan N", r"'nan N' is not a finite force"),
+        ("1e400 N", r"--load must be finite, got '1e400 N'"),
+        ("nan N", r"--load must be finite, got 'nan N'"),
         ("5 mil", r"pint reads 'mil' as a milliradian; use 'thou'"),
         ("5", r"'5' has no unit"),
     ],

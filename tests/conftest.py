@@ -1,4 +1,4 @@
-"""Fixtures of the CLI tests: a run built by hand, and a short data file."""
+"""Fixtures shared by tests: a run built by hand (`hand_run`), and a short data file."""
 
 import json
 
@@ -52,10 +52,10 @@ def _small_data(folder):
 
 
 @pytest.fixture
-def make_run():
+def hand_run():
     return _make_run
 
 
 @pytest.fixture
-def data(tmp_path):
+def short_data(tmp_path):
     return _small_data(tmp_path)
