@@ -282,6 +282,69 @@ def _identity(table: _Table, text: dict[str, int], problems: list[Problem]):
     return out
 
 
+# identity columns with free-text labels (construction and scene have fixed vocabularies)
+_LABELLED = ("material", "specimen")
+
+
+def _label_key(label: str) -> str:
+    """What a label looks like once printed and read back: no spaces, no case, NFKC."""
+    import unicodedata
+
+    return "".join(unicodedata.normalize("NFKC", label).casefold().split())
+
+
+def _check_labels_and_duplicates(
+    table: _Table, ident: dict, missing: dict, problems: list[Problem]
+) -> None:
+    """Refuse labels that would print alike, and rows that repeat another row exactly.
+
+    Results are keyed by label (``modulus[LDPE]``): two materials ``LD PE`` and ``LDPE``,
+    or two specimens ``S1`` and ``s1``, would be told apart by a space or a case a reader
+    misses, so they are refused, naming both and where each first appears. A row whose
+    every cell equals an earlier row's (the same specimen, scene, step and reading entered
+    twice) is refused, naming both rows, if it carries a reading (a tip or marker
+    deflection, or a tip slope): it would count that reading twice. A genuine repeat
+    reading can say so in a ``note`` column, which makes the rows differ.
+    """
+    reading = ~(missing["tip_deflection"] & missing["deflection"] & missing["tip_slope"])
+    for name in _LABELLED:
+        first: dict[str, int] = {}
+        seen: dict[str, str] = {}
+        for i, label in enumerate(ident[name]):
+            if label == "" or label in first:
+                continue
+            first[label] = i
+            key = _label_key(label)
+            other = seen.setdefault(key, label)
+            if other != label:
+                problems.append(
+                    Problem(
+                        int(table.rows[i]),
+                        name,
+                        f"{name} {label!r} would print like {name} {other!r} (first in row "
+                        f"{int(table.rows[first[other]])}): they differ only in spaces or "
+                        "case; use one spelling, or names that differ visibly",
+                    )
+                )
+    earlier: dict[tuple, int] = {}
+    for i, rec in enumerate(table.records):
+        if not reading[i]:
+            continue
+        key = tuple(cell.strip() for cell in rec)
+        if key in earlier:
+            problems.append(
+                Problem(
+                    int(table.rows[i]),
+                    None,
+                    f"repeats row {int(table.rows[earlier[key]])} exactly (the same specimen, "
+                    "scene, step and reading twice); remove one, or say in a 'note' column "
+                    "why it is a second reading",
+                )
+            )
+        else:
+            earlier[key] = i
+
+
 def _collapsed(table: _Table, index: int, problems: list[Problem]) -> np.ndarray:
     strings = table.column(index)
     out = np.zeros(len(strings), dtype=bool)
@@ -542,6 +605,7 @@ def load(path, materials=None) -> xr.Dataset:
             values[q], missing[q] = np.full(n, np.nan), np.ones(n, dtype=bool)
     collapsed = _collapsed(table, text["collapsed"], problems)
     _check_rows(table, ident, values, missing, units, problems)
+    _check_labels_and_duplicates(table, ident, missing, problems)
     if not problems:
         steps = _steps(table, ident, values, units, collapsed, text.get("step"), problems)
     if problems:
