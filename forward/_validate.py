@@ -59,7 +59,8 @@ def finite(name: str, value, unit: str) -> np.ndarray:
     ok = np.isfinite(arr)
     if not ok.all():
         raise ValueError(
-            f"{name} must be finite, of any sign (in {unit}), got {_first_bad(arr, ~ok)!r}"
+            f"{name} must be finite (in {unit}), got {_first_bad(arr, ~ok)!r}; "
+            "any finite value, of either sign, is allowed"
         )
     return arr
 

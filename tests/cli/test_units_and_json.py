@@ -61,7 +61,9 @@ def test_cli_unit_errors_are_usage_errors_without_traceback(capsys, text):
 def test_finite_value_error_says_what_is_allowed():
     from evertcal import forward
 
-    with pytest.raises(ValueError, match=r"load must be finite, of any sign \(in N\), got inf"):
+    with pytest.raises(
+        ValueError, match=r"load must be finite \(in N\), got inf; any finite value, of either sign"
+    ):
         forward.tip_deflection(math.inf, 0.357, 10.34e3, 0.0127, 50.8e-6, 227e6)
     with pytest.raises(ValueError, match=r"finite") as exc:
         forward.tip_deflection(math.nan, 0.357, 10.34e3, 0.0127, 50.8e-6, 227e6)

@@ -113,7 +113,7 @@ LOAD_FUNCTIONS = [(fn, params) for fn, params in SIGNATURES if "load" in params]
 )
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_non_finite_load_raises(fn, params, bad):
-    message = rf"^load must be finite \(in N\), got {re.escape(repr(float(bad)))}; the allowed"
+    message = rf"^load must be finite \(in N\), got {re.escape(repr(float(bad)))}; any finite value"
     with pytest.raises(ValueError, match=message):
         _call(fn, params, load=bad)
 
