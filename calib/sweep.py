@@ -860,6 +860,30 @@ class _Counter:
             )
 
 
+def extrapolation_warnings(run: xr.DataTree, grid: Grid) -> list[str]:
+    """Where the grid leaves the group's calibrated range, as ``predict`` warns of it.
+
+    One entry per condition whose smallest or largest grid value lies outside the range
+    of the run's calibration rows of the grid's group by more than
+    ``predict.RANGE_MARGIN`` (a load below the range is no extrapolation); empty if the
+    whole grid is inside.
+    """
+    ranges = predict.calibrated_ranges(run)
+    m, c = grid.material, grid.construction
+    if ranges and (m, c) not in ranges:
+        return []  # predict.posterior_parameters refuses the group, naming the run's pairs
+    out = []
+    for name, cond in grid.conditions.items():
+        ends = np.array([np.min(cond.values), np.max(cond.values)], dtype=float)
+        flags, reasons = predict._extrapolation(ranges, m, c, {name: ends})
+        for reason in dict.fromkeys(r for f, r in zip(flags, reasons, strict=True) if f):
+            out.append(
+                f"extrapolation: the grid's {reason}; the calibration does not cover those "
+                "conditions, so the numbers there rest on the model's form alone"
+            )
+    return list(dict.fromkeys(out))
+
+
 def sweep(
     run: xr.DataTree,
     grid: Grid,

@@ -122,6 +122,9 @@ def _cmd_sweep(args) -> int:
 
     grid, text = sw.load_grid(args.grid)
     run = fit.load_run(args.run)
+    # before the (long) sweep, as predict and allowable warn
+    for w in sw.extrapolation_warnings(run, grid):
+        print(f"WARNING: {w}", file=sys.stderr, flush=True)
     client = sw.make_client(args.scheduler, args.workers)
     bar = None if args.quiet else ProgressBar()
     try:
