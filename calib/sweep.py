@@ -870,7 +870,12 @@ def extrapolation_warnings(run: xr.DataTree, grid: Grid) -> list[str]:
     """
     ranges = predict.calibrated_ranges(run)
     m, c = grid.material, grid.construction
-    if ranges and (m, c) not in ranges:
+    if not ranges:
+        return [
+            "extrapolation unknown: the run carries no calibration data, so whether the "
+            "grid lies inside the calibrated range cannot be checked"
+        ]
+    if (m, c) not in ranges:
         return []  # predict.posterior_parameters refuses the group, naming the run's pairs
     out = []
     for name, cond in grid.conditions.items():

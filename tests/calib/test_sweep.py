@@ -571,7 +571,13 @@ def test_cli_sweep_passes_scheduler_and_resumes(tmp_path, client, monkeypatch, c
     assert cli.main([*argv, "--workers", "2", "--quiet"]) == 0
     assert calls[-1] == (None, 2)
     text = capsys.readouterr()
-    assert "0 computed, 7 already done" in text.out and text.err == ""
+    assert "0 computed, 7 already done" in text.out
+    # --quiet: no progress bar; the hand-made run has no calibration data to check the grid
+    # against, which is said
+    assert text.err == (
+        "WARNING: extrapolation unknown: the run carries no calibration data, so whether the "
+        "grid lies inside the calibrated range cannot be checked\n"
+    )
 
 
 def test_cli_sweep_errors(tmp_path, capsys):

@@ -71,3 +71,10 @@ def test_cli_sweep_warns_before_sweeping(hand_run, tmp_path, monkeypatch, capsys
 @pytest.mark.parametrize("stop", ["0.36", "0.3"])
 def test_no_warning_inside(hand_run, stop):
     assert sw.extrapolation_warnings(with_data(hand_run()), _grid(GRID % stop)) == []
+
+
+def test_a_run_without_data_says_the_range_is_unknown(hand_run):
+    assert sw.extrapolation_warnings(hand_run(), _grid(GRID % "0.36")) == [
+        "extrapolation unknown: the run carries no calibration data, so whether the grid "
+        "lies inside the calibrated range cannot be checked"
+    ]
