@@ -60,7 +60,7 @@ def finite(name: str, value, unit: str) -> np.ndarray:
     if not ok.all():
         raise ValueError(
             f"{name} must be finite (in {unit}), got {_first_bad(arr, ~ok)!r}; "
-            "the allowed range is (-inf, inf)"
+            "any finite value, of either sign, is allowed"
         )
     return arr
 

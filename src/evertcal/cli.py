@@ -17,6 +17,8 @@ import sys
 from pathlib import Path
 
 from . import __version__
+from .jsonout import dumps
+from .jsonout import write as write_json
 from .units import parse
 
 __all__ = ["main"]
@@ -71,7 +73,9 @@ def _cmd_forward(args) -> int:
     margin = float(fw.collapse_margin(args.load, args.length, args.pressure, args.radius))
     out = {
         "tip_deflection": {"value": y, "unit": "m"},
-        "tip_slope": {"value": slope, "unit": "rad"},
+        # dy/dx at the tip, and its angle arctan(dy/dx) (pi/2 for an infinite slope)
+        "tip_slope": {"value": slope, "unit": "1"},
+        "tip_angle": {"value": math.atan(slope), "unit": "rad"},
         "root_stress": {"value": stress, "unit": "Pa"},
         "collapse_load": {"value": qmax, "unit": "N"},
         "collapse_margin": {"value": margin, "unit": "1"},
@@ -79,13 +83,14 @@ def _cmd_forward(args) -> int:
         "collapsed": bool(margin <= 0),
     }
     if args.json:
-        print(json.dumps(out, indent=1, allow_nan=True).replace("Infinity", '"inf"'))
+        print(dumps(out))
         return 0
     print(f"law              {args.law}")
     if margin <= 0:
         print(f"COLLAPSED: the load exceeds Q_max = {qmax:.4g} N by {-100 * margin:.1f} %")
     print(f"tip deflection   {y * 1e3:.4g} mm")
-    print(f"tip slope        {slope:.4g} rad ({slope * 57.29577951308232:.3g} deg)")
+    # the slope is dy/dx; its angle is arctan of it (90 deg for an infinite slope)
+    print(f"tip slope        {slope:.4g} (angle {math.degrees(math.atan(slope)):.3g} deg)")
     print(f"root stress      {stress / 1e6:.4g} MPa")
     print(f"collapse load    {qmax:.4g} N (Q_max = pi p R^3 / L)")
     print(f"margin           {100 * margin:.2f} % of the collapse moment in reserve")
@@ -100,7 +105,7 @@ def _cmd_bench(args) -> int:
         results = bench_forward.run(quick=args.quick, progress=progress)
         index = forward_report.write(results, Path(args.out))
         if args.json:
-            print(json.dumps(results["accuracy"], indent=1))
+            print(dumps(results["accuracy"]))
             return 0
         _print_forward_bench(results)
         print(f"\nreport: {index}")
@@ -122,9 +127,9 @@ def _cmd_bench(args) -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         path = out / f"bench_{args.what}.json"
-        path.write_text(json.dumps(results, indent=1) + "\n")
+        write_json(results, path)
         if args.json:
-            print(json.dumps(results, indent=1))
+            print(dumps(results))
             return 0
         show(results)
         print(f"\nresults: {path}")
@@ -229,19 +234,47 @@ def _print_summary(params: dict, diag: dict, excluded: dict) -> None:
 
 
 def _cmd_calibrate(args) -> int:
+    from evertcal.atomic import check_writable
+
+    out = Path(args.out)
+    before = _file_identity(out)
+    try:
+        # an unusable --out is found now, not after the sampling
+        check_writable(out)
+        return _calibrate(args, out)
+    except KeyboardInterrupt:
+        if _file_identity(out) != before:
+            # the rename had happened when the Ctrl-C came: the run there is complete
+            said = f"interrupted after the run was written to {out}"
+        else:
+            kept = f"; the existing {out} is untouched" if before else ""
+            said = f"interrupted; nothing written{kept}"
+        print(f"\nevertcal calibrate: {said}", file=sys.stderr, flush=True)
+        return 130
+
+
+def _file_identity(path: Path):
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size)
+
+
+def _calibrate(args, out: Path) -> int:
     from evertcal.calib import fit
     from evertcal.calib.model import Settings
     from evertcal.datasets import load
 
     ds = load(args.data, materials=args.materials)
     settings = Settings(collapse_law=args.collapse_law, law=args.law)
-    if not args.json:
-        print(
-            f"calibrating {ds.sizes['obs']} rows of {args.data} "
-            f"(collapse law: {args.collapse_law}, {args.chains} chains x {args.draws} draws, "
-            f"{args.sampler})",
-            file=sys.stderr,
-        )
+    print(
+        f"calibrating {ds.sizes['obs']} rows of {args.data} "
+        f"(collapse law: {args.collapse_law}, {args.chains} chains x {args.draws} draws, "
+        f"{args.sampler})",
+        file=sys.stderr,
+        flush=True,
+    )
     tree = fit.calibrate(
         ds,
         settings,
@@ -250,11 +283,14 @@ def _cmd_calibrate(args) -> int:
         chains=args.chains,
         seed=args.seed,
         sampler=args.sampler,
-        progress=not args.json,
+        progress=True,  # on stderr, under --json too
     )
-    out = fit.save_run(tree, args.out)
-    params = fit.summary(tree)
     diag = fit.diagnostics(tree)
+    errors = fit.diagnostic_errors(diag)
+    if errors:
+        raise fit.RunError(f"the run is not usable, nothing written to {out}: " + "; ".join(errors))
+    params = fit.summary(tree)
+    out = fit.save_run(tree, out)
     excluded = json.loads(tree.attrs["excluded_rows"])
     if args.json:
         doc = {
@@ -262,15 +298,12 @@ def _cmd_calibrate(args) -> int:
                 k: {f: v[f] for f in ("mean", "sd", "q05", "q95", "unit")}
                 for k, v in params.items()
             },
-            # JSON has no NaN: an approximate run has no R-hat
-            "diagnostics": {
-                k: None if isinstance(v, float) and not math.isfinite(v) else v
-                for k, v in diag.items()
-            },
+            # an approximate run has no R-hat: null, with a note
+            "diagnostics": diag,
             "excluded_rows": int(sum(excluded.values())),
             "output": str(out),
         }
-        print(json.dumps(doc, indent=1))
+        print(dumps(doc))
     else:
         _print_summary(params, diag, excluded)
         print(f"\nrun written to {out}")
@@ -279,9 +312,26 @@ def _cmd_calibrate(args) -> int:
     return 0
 
 
+def _distinct_runs(paths) -> None:
+    """Refuse the same run file given twice (under one name or two)."""
+    seen: dict = {}
+    for p in paths:
+        path = Path(p)
+        try:
+            st = path.stat()
+            key = (st.st_dev, st.st_ino)
+        except OSError:
+            key = path.resolve()
+        if key in seen:
+            same = "twice" if seen[key] == p else f"twice ({seen[key]} and {p})"
+            raise ValueError(f"the same run was given {same}: compare needs different runs")
+        seen[key] = p
+
+
 def _cmd_compare(args) -> int:
     from evertcal.calib import fit
 
+    _distinct_runs(args.runs)
     trees = [fit.load_run(p) for p in args.runs]
     laws = [fit.run_settings(t).collapse_law for t in trees]
     names = laws if len(set(laws)) == len(laws) else [str(Path(p)) for p in args.runs]
@@ -292,7 +342,7 @@ def _cmd_compare(args) -> int:
 
         result["by_group"] = compare_by_group(runs)
     if args.json:
-        print(json.dumps(result, indent=1))
+        print(dumps(result))
         return 0
     print("PSIS-LOO on the collapse observations (higher elpd is better)")
     head = ("elpd_loo", "p_loo", "elpd_diff", "dse", "weight", "max k")
@@ -445,7 +495,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--materials", help="materials CSV with tensile_modulus_<unit>")
     p.add_argument("--collapse-law", choices=("load", "displacement"), default="load")
     p.add_argument("--law", choices=("comer", "seed-eq8"), default="comer")
-    p.add_argument("--out", required=True, help="run file to write (netCDF)")
+    p.add_argument(
+        "--out",
+        required=True,
+        help="run file to write (netCDF); checked before sampling, and an interrupted "
+        "calibration (Ctrl-C) writes nothing and leaves an existing file untouched",
+    )
     p.add_argument("--draws", type=int, default=1000)
     p.add_argument("--tune", type=int, default=1000)
     p.add_argument("--chains", type=int, default=4)
@@ -485,3 +540,6 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except ValueError as err:
         parser.exit(2, f"evertcal {args.command}: error: {err}\n")
+    except KeyboardInterrupt:
+        print(f"\nevertcal {args.command}: interrupted", file=sys.stderr, flush=True)
+        return 130
