@@ -156,6 +156,7 @@ def _expected_names(sweep):
     return posterior, observed
 
 
+@pytest.mark.slow  # fits a model
 @pytest.mark.parametrize("method", approx.GAUSSIAN_METHODS)
 def test_approximate_run_has_the_groups_and_names_of_a_nuts_run(runs, sweep, method):
     run = runs[method]
@@ -184,6 +185,7 @@ def test_approximate_run_has_the_groups_and_names_of_a_nuts_run(runs, sweep, met
     assert np.all(np.isfinite(ll)) and np.all(ll <= 0)
 
 
+@pytest.mark.slow  # fits a model
 @pytest.mark.parametrize("method", approx.GAUSSIAN_METHODS)
 def test_summary_and_diagnostics_of_an_approximate_run(runs, method):
     run = runs[method]
@@ -199,6 +201,7 @@ def test_summary_and_diagnostics_of_an_approximate_run(runs, method):
     assert any(method in w and "NUTS" in w for w in warnings)
 
 
+@pytest.mark.slow  # fits a model
 @pytest.mark.parametrize("method", approx.GAUSSIAN_METHODS)
 def test_approximate_run_round_trips_through_a_file(runs, sweep, tmp_path, method):
     run = runs[method]
@@ -237,6 +240,7 @@ def test_the_flat_space_sees_the_potentials(sweep):
     assert slope == pytest.approx(grad @ d, rel=1e-5)
 
 
+@pytest.mark.slow  # fits a model
 def test_laplace_under_the_displacement_law(sweep):
     # the displacement law's collapse term is a Potential on the model deflections
     run = fit.calibrate(
