@@ -60,13 +60,13 @@ from evertcal.forward import (
     tip_slope,
 )
 from evertcal.forward._validate import as_float, positive
-from scipy import stats
+from scipy.special import betaincinv, ndtr, ndtri
 
 from .draws import draw_index as _draw_index
 from .draws import flatten as _flat
 from .draws import new_tube, posterior_parameters, smoothmax1, specimen_factor
 from .draws import posterior as _posterior
-from .predict import RANGE_MARGIN, STATS, _check_pairs
+from .predict import RANGE_MARGIN, STATS, _check_pairs, _summarise
 from .predict import _extrapolation as _range_flags
 
 __all__ = ["MARKER_SPACING", "SPECIMENS", "STATS", "contact", "default_positions"]
@@ -192,31 +192,142 @@ def _noise_draws(post, index, material, noise, n) -> tuple[np.ndarray, str]:
 
 
 def _true_displacement(d: np.ndarray, sigma: np.ndarray, length: float, rng) -> np.ndarray:
-    """(k, n) draws of the true displacement: Normal(d, sigma) truncated to (0, L)."""
+    """(k, n) draws of the true displacement: Normal(d, sigma) truncated to (0, L).
+
+    By inversion: u uniform between the normal CDF at the two ends, x = Phi^-1(u), taken
+    on the side of the median where the CDF keeps its digits (the upper tail through
+    Phi(-z)). A fraction of a millisecond for 1000 draws, against about one for scipy's
+    ``truncnorm.rvs``.
+    """
     d = d[:, None]
     if not np.any(sigma > 0):
         return np.broadcast_to(d, (d.shape[0], sigma.size)).copy()
     scale = np.where(sigma > 0, sigma, 1.0)[None, :]
     a, b = (0.0 - d) / scale, (length - d) / scale
-    out = stats.truncnorm.rvs(
-        a, b, loc=d, scale=scale, size=(d.shape[0], sigma.size), random_state=rng
-    )
-    return np.where(sigma[None, :] > 0, out, d)
+    u = rng.random((d.shape[0], sigma.size))
+    upper = a > 0  # the whole interval above the median: invert the upper tail
+    lo = np.where(upper, ndtr(-b), ndtr(a))
+    hi = np.where(upper, ndtr(-a), ndtr(b))
+    z = ndtri(lo + (hi - lo) * u)
+    z = np.clip(np.where(upper, -z, z), a, b)
+    return np.where(sigma[None, :] > 0, d + scale * z, d)
 
 
 def _summary(a: np.ndarray, axis: int) -> np.ndarray:
-    """Mean, 5 % and 95 % quantiles over ``axis``, as a new last axis."""
-    q = np.quantile(a, [0.05, 0.95], axis=axis)
-    return np.stack([a.mean(axis=axis), q[0], q[1]], axis=-1)
+    """Mean, 5 % and 95 % quantiles over ``axis`` (the draws), as a new last axis.
+
+    Numpy's linear quantiles, through the compiled selection kernel of
+    :mod:`evertcal.calib.predict` (a few times faster than ``np.quantile``'s partition).
+    """
+    moved = np.moveaxis(np.asarray(a, dtype=np.float64), axis, 0)
+    rest = moved.shape[1:]
+    mean, quant = _summarise(np.ascontiguousarray(moved.reshape(moved.shape[0], -1)))
+    out = np.stack([mean, quant[0], quant[1]], axis=-1)
+    return out.reshape((*rest, 3))
 
 
 def _fraction(flags: np.ndarray) -> np.ndarray:
     """Fraction of True over the last axis, with the Jeffreys 90 % interval of that estimate."""
     n = flags.shape[-1]
     k = flags.sum(axis=-1)
-    lo = np.where(k > 0, stats.beta.ppf(0.05, k + 0.5, n - k + 0.5), 0.0)
-    hi = np.where(k < n, stats.beta.ppf(0.95, k + 0.5, n - k + 0.5), 1.0)
+    lo = np.where(k > 0, betaincinv(k + 0.5, n - k + 0.5, 0.05), 0.0)
+    hi = np.where(k < n, betaincinv(k + 0.5, n - k + 0.5, 0.95), 1.0)
     return np.stack([k / n, lo, hi], axis=-1)
+
+
+def _setup(run, post, material, construction, specimen, max_draws, seed, sigma_user) -> dict:
+    """Everything of a contact query that depends on the group and specimen only.
+
+    The tube's per-draw properties and the displacement noise, and a factory of the
+    random generator in the state it has after the tube was drawn, so that every query
+    from the same setup draws the same noise as :func:`contact` with that seed.
+    """
+    params = posterior_parameters(run, material, construction, max_draws=max_draws, seed=seed)
+    index = _draw_index(post.sizes["chain"] * post.sizes["draw"], max_draws, seed)
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+    tube = _tube(params, post, index, specimen, rng)
+    n = tube["modulus"].size
+    sigma, noise_source = _noise_draws(post, index, material, sigma_user, n)
+    after = rng.bit_generator.state
+
+    def fresh():
+        g = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+        g.bit_generator.state = after
+        return g
+
+    return {
+        "law": params["law"],
+        "collapse_law": params["collapse_law"],
+        "tube": tube,
+        "n": n,
+        "sigma": sigma,
+        "noise_source": noise_source,
+        "rng": fresh,
+    }
+
+
+def _compute(state, rng, d, x, L, p, R, t, shape=True) -> dict:
+    """Per displacement (k of them): the summaries over the draws, as plain arrays.
+
+    ``shape=False`` leaves out the profile, the tip slope and the pose (a controller
+    that asks for the force and the buckling only); the load and the buckling are the
+    same either way.
+    """
+    law, collapse_law, tube, sigma = (
+        state["law"],
+        state["collapse_law"],
+        state["tube"],
+        state["sigma"],
+    )
+    d_true = _true_displacement(d, sigma, L, rng)  # (k, n)
+    E, s = tube["modulus"], tube["wrinkle_scale"]
+    ps = p * s  # the deflection law's pressure, per draw
+    beam = (L, ps, R, t, E)
+    q_free = load_from_tip_deflection(d_true, *beam, law=law)  # (k, n)
+    d_max = max_tip_deflection(L, ps, t, E, law=law)  # the hinge; inf under eq. 1
+    # at the hinge (or where the inverse saturates at its load, under eqs. 8-9)
+    hinge = (d_true >= d_max) | (q_free >= np.pi * ps * R**3 / L)
+    if collapse_law == "load":
+        q_collapse = tube["collapse_factor"] * (np.pi * p * R**3 / L)
+        buckled = hinge | (q_free >= q_collapse)
+    elif collapse_law == "displacement":
+        d_c = np.minimum(tube["threshold"], d_max)
+        q_collapse = load_from_tip_deflection(d_c, *beam, law=law)
+        buckled = hinge | (d_true >= d_c)
+    else:  # a run without collapse observations: only the deflection law's own hinge
+        q_collapse = np.pi * ps * R**3 / L
+        buckled = hinge
+    q_collapse = np.broadcast_to(q_collapse, q_free.shape)
+    load = np.where(buckled, q_collapse, q_free)
+    if not shape:
+        return {"load": _summary(load, 1), "buckled_probability": _fraction(buckled)}
+
+    # buckled: the straight line from the root to the propped tip
+    profile = d_true[..., None] * (1.0 - x / L)  # (k, n, P)
+    slope = d_true / L
+    theta = np.arctan(slope)
+    tip_y = d_true.copy()
+    held = ~buckled
+    if held.any():
+        n_i = np.nonzero(held)[1]
+        hb = (L, ps[n_i], R, t, E[n_i])
+        qh = q_free[held]
+        profile[held] = deflection_profile(
+            x, qh[:, None], L, hb[1][:, None], R, t, hb[4][:, None], law=law
+        )
+        slope[held] = tip_slope(qh, *hb, law=law)
+        pose = tip_pose(qh, *hb, law=law)
+        tip_y[held] = pose[:, 1, 2]
+        theta[held] = np.arctan2(pose[:, 1, 0], pose[:, 0, 0])
+    return {
+        "load": _summary(load, 1),
+        "buckled_probability": _fraction(buckled),
+        "profile": _summary(profile, 1),
+        "tip_slope": _summary(slope, 1),
+        "tip_x": np.full((d.size, 3), L),
+        "tip_y": _summary(tip_y, 1),
+        "tip_theta": _summary(theta, 1),
+    }
 
 
 def contact(
@@ -327,69 +438,21 @@ def contact(
     scalar = d.ndim == 0
     d = np.atleast_1d(d)
     x = _positions(positions, L)
-    sigma_user = _noise(noise)
-
-    params = posterior_parameters(run, material, construction, max_draws=max_draws, seed=seed)
-    index = _draw_index(post.sizes["chain"] * post.sizes["draw"], max_draws, seed)
-    law, collapse_law = params["law"], params["collapse_law"]
-    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
-    tube = _tube(params, post, index, specimen, rng)
-    n = tube["modulus"].size
-    sigma, noise_source = _noise_draws(post, index, material, sigma_user, n)
-    d_true = _true_displacement(d, sigma, L, rng)  # (k, n)
-
-    E, f, s = tube["modulus"], tube["collapse_factor"], tube["wrinkle_scale"]
-    ps = p * s  # the deflection law's pressure, per draw
-    beam = (L, ps, R, t, E)
-    q_free = load_from_tip_deflection(d_true, *beam, law=law)  # (k, n)
-    d_max = max_tip_deflection(L, ps, t, E, law=law)  # the hinge; inf under eq. 1
-    # at the hinge (or where the inverse saturates at its load, under eqs. 8-9)
-    hinge = (d_true >= d_max) | (q_free >= np.pi * ps * R**3 / L)
-    if collapse_law == "load":
-        q_collapse = f * (np.pi * p * R**3 / L)
-        buckled = hinge | (q_free >= q_collapse)
-    elif collapse_law == "displacement":
-        d_c = np.minimum(tube["threshold"], d_max)
-        q_collapse = load_from_tip_deflection(d_c, *beam, law=law)
-        buckled = hinge | (d_true >= d_c)
-    else:  # a run without collapse observations: only the deflection law's own hinge
-        q_collapse = np.pi * ps * R**3 / L
-        buckled = hinge
-    q_collapse = np.broadcast_to(q_collapse, q_free.shape)
-    load = np.where(buckled, q_collapse, q_free)
-
-    # buckled: the straight line from the root to the propped tip
-    profile = d_true[..., None] * (1.0 - x / L)  # (k, n, P)
-    slope = d_true / L
-    theta = np.arctan(slope)
-    tip_y = d_true.copy()
-    held = ~buckled
-    if held.any():
-        n_i = np.nonzero(held)[1]
-        hb = (L, ps[n_i], R, t, E[n_i])
-        qh = q_free[held]
-        profile[held] = deflection_profile(
-            x, qh[:, None], L, hb[1][:, None], R, t, hb[4][:, None], law=law
-        )
-        slope[held] = tip_slope(qh, *hb, law=law)
-        pose = tip_pose(qh, *hb, law=law)
-        tip_y[held] = pose[:, 1, 2]
-        theta[held] = np.arctan2(pose[:, 1, 0], pose[:, 0, 0])
-
+    state = _setup(run, post, material, construction, specimen, max_draws, seed, _noise(noise))
+    law, collapse_law = state["law"], state["collapse_law"]
+    n, sigma, noise_source = state["n"], state["sigma"], state["noise_source"]
+    out = _compute(state, state["rng"](), d, x, L, p, R, t)
     lead = () if scalar else ("displacement",)
     pick = (lambda a: a[0]) if scalar else (lambda a: a)
     ds = xr.Dataset(
         {
-            "load": ((*lead, "stat"), pick(_summary(load, 1))),
-            "buckled_probability": ((*lead, "stat"), pick(_fraction(buckled))),
-            "profile": (
-                (*lead, "position", "stat"),
-                pick(_summary(profile, 1)),
-            ),
-            "tip_slope": ((*lead, "stat"), pick(_summary(slope, 1))),
-            "tip_x": ((*lead, "stat"), pick(np.full((d.size, 3), L))),
-            "tip_y": ((*lead, "stat"), pick(_summary(tip_y, 1))),
-            "tip_theta": ((*lead, "stat"), pick(_summary(theta, 1))),
+            "load": ((*lead, "stat"), pick(out["load"])),
+            "buckled_probability": ((*lead, "stat"), pick(out["buckled_probability"])),
+            "profile": ((*lead, "position", "stat"), pick(out["profile"])),
+            "tip_slope": ((*lead, "stat"), pick(out["tip_slope"])),
+            "tip_x": ((*lead, "stat"), pick(out["tip_x"])),
+            "tip_y": ((*lead, "stat"), pick(out["tip_y"])),
+            "tip_theta": ((*lead, "stat"), pick(out["tip_theta"])),
         },
         coords={"stat": list(STATS), "position": x, **({} if scalar else {"displacement": d})},
     )
@@ -443,7 +506,7 @@ def _displacement_range(run, material, construction) -> tuple[float, float] | No
     return (float(v.min()), float(v.max())) if v.size else None
 
 
-def _extrapolation(run, ranges, material, construction, d, L, p, R, t):
+def _extrapolation(run, ranges, material, construction, d, L, p, R, t, span=False):
     """Per-displacement flags and the warnings, as :func:`evertcal.calib.predict.predict` flags.
 
     A condition more than ``RANGE_MARGIN`` outside the range of the group's calibration rows
@@ -455,7 +518,8 @@ def _extrapolation(run, ranges, material, construction, d, L, p, R, t):
     shared = [r for r in reasons[:1] if r]
     out = np.full(d.size, bool(flags[0]))
     if ranges:
-        span = _displacement_range(run, material, construction)
+        if span is False:  # not given by the caller (a Predictor caches it)
+            span = _displacement_range(run, material, construction)
         if span is not None:
             lo, hi = span
             for i in np.flatnonzero(d > hi * (1.0 + RANGE_MARGIN)):

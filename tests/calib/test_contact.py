@@ -581,3 +581,29 @@ def test_bundled_buckling_probabilities(real_run):
     # the generator's everted nylon tubes held at 17 and 21 mm and buckled at 34 mm
     assert pb[0] < 0.05 and pb[-1] > 0.95
     assert np.all(np.diff(pb) >= 0)
+
+
+# --- a loaded run for a control loop ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("specimen", ["new", "typical", SPECIMEN])
+@pytest.mark.parametrize("threshold", [None, 0.035])
+def test_predictor_contact_is_the_function_to_the_last_bit(specimen, threshold):
+    from evertcal.calib.predictor import Predictor
+
+    run = make_run(n=300, collapse_scatter=0.03, modulus_scatter=0.1, threshold=threshold)
+    fast = Predictor(run, seed=3)
+    names = ("load", "buckled_probability", "profile", "tip_slope", "tip_x", "tip_y")
+    names += ("tip_theta", "extrapolation")
+    for d in (0.01, 0.03, [0.005, 0.02, 0.25]):  # 0.25 m: past the calibrated 0.2 m
+        want = contact(run, d, L, P, **BEAM, seed=3, specimen=specimen)
+        got = fast.contact(d, L, P, **BEAM, specimen=specimen)
+        for name in names:
+            np.testing.assert_array_equal(got[name], want[name].values, err_msg=name)
+        np.testing.assert_array_equal(got["position"], want["position"].values)
+        # the force and buckling alone are the same numbers
+        force = fast.contact(d, L, P, **BEAM, specimen=specimen, shape=False)
+        assert set(force) == {"load", "buckled_probability", "extrapolation", "position"}
+        np.testing.assert_array_equal(force["load"], want["load"].values)
+    with pytest.raises(ValueError, match="length must be finite and > 0 m"):
+        fast.contact(0.01, -1.0, P, **BEAM)

@@ -1106,3 +1106,25 @@ def test_new_tube_collapse_probability_and_allowable_match_brute_force(runs, col
     # at the allowable itself, the brute-force new tubes collapse with probability alpha
     want = brute_force_collapse(run, "LDPE", c, q, rng=rng, **given)
     assert abs(want - 0.05) < MC_SIGMAS * math.sqrt(0.05 * 0.95 / n)
+
+
+# --------------------------------------------------------------------------- a loaded run
+
+
+@pytest.mark.parametrize("collapse_law", ["load", "displacement"])
+@pytest.mark.parametrize(("m", "c"), [("LDPE", "everted"), ("nylon", "straight")])
+def test_predictor_predict_is_the_function_to_the_last_bit(runs, collapse_law, m, c):
+    from evertcal.calib.predictor import Predictor
+
+    run = runs[collapse_law]
+    t = T if m == "LDPE" else 120e-6
+    for max_draws in (None, 77):
+        fast = Predictor(run, max_draws=max_draws)
+        for load in (LOADS, 0.12, np.array([0.05, 0.4])):
+            want = pr.predict(run, table(m, c, load=load, thickness=t), max_draws=max_draws)
+            got = fast.predict(m, c, load, 0.357, 10.34e3, R, t)
+            for name in ("collapse_probability", "tip_deflection", "extrapolation"):
+                np.testing.assert_array_equal(got[name], want[name].values, err_msg=name)
+            assert got["collapse_law"] == str(want["collapse_law"].values[0])
+    with pytest.raises(ValueError, match="material 'PVC' is not in the run"):
+        fast.predict("PVC", c, 0.1, 0.357, 10.34e3, R, t)
