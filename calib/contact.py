@@ -62,12 +62,12 @@ from evertcal.forward import (
 from evertcal.forward._validate import as_float, positive
 from scipy import stats
 
+from .draws import STATS, new_tube, posterior_parameters, smoothmax1, specimen_factor
 from .draws import draw_index as _draw_index
 from .draws import flatten as _flat
-from .draws import new_tube, posterior_parameters, smoothmax1, specimen_factor
 from .draws import posterior as _posterior
-from .predict import RANGE_MARGIN, STATS, _check_pairs
-from .predict import _extrapolation as _range_flags
+from .ranges import RANGE_MARGIN, check_pairs
+from .ranges import extrapolation as _range_flags
 
 __all__ = ["MARKER_SPACING", "SPECIMENS", "STATS", "contact", "default_positions"]
 
@@ -317,7 +317,7 @@ def contact(
     Buckled: y(x) = d (1 - x / L), the seed's straight-line model.
     """
     post = _posterior(run)
-    ranges = _check_pairs(run, [(str(material), str(construction))])
+    ranges = check_pairs(run, [(str(material), str(construction))])
     specimen = _check_specimen(run, post, specimen, material, construction)
     L = _scalar("length", length, "m")
     p = _scalar("pressure", pressure, "Pa")

@@ -40,13 +40,17 @@ from .fit import run_settings
 from .model import SMOOTH
 
 __all__ = [
+    "QUANTILES",
+    "STATS",
     "check_group",
     "draw_index",
     "flatten",
     "group_collapse_law",
     "group_factor",
     "has_collapse",
+    "interpolate",
     "new_tube",
+    "positions",
     "posterior",
     "posterior_parameters",
     "quantiles",
@@ -56,6 +60,9 @@ __all__ = [
 ]
 
 QUANTILES = (0.05, 0.95)
+"""The quantiles every summary over draws reports (``q05``, ``q95``)."""
+STATS = ("mean", "q05", "q95")
+"""Summary statistics over the posterior draws (the ``stat`` coordinate)."""
 
 
 def posterior(run) -> xr.Dataset:
@@ -90,25 +97,50 @@ def smoothmax1(f) -> np.ndarray:
     return 1.0 + SMOOTH * np.logaddexp(0.0, (np.asarray(f, dtype=np.float64) - 1.0) / SMOOTH)
 
 
-def _lerp(a, b, t):
-    """Numpy's quantile interpolation, with equal or infinite ends kept (numpy gives NaN)."""
+def positions(n: int, qs=QUANTILES, *, numpy_steps: bool = False):
+    """Lower order statistic k (0-based) and weight t of the linear rule at each of ``qs``.
+
+    The virtual index is q (n - 1); with ``numpy_steps`` it is computed in numpy's own
+    floating-point steps, n q + (1 - q) - 1, so that finite results equal
+    ``np.quantile``'s bit for bit (the two can differ in the last bit of t).
+    """
+    q = np.asarray(qs, dtype=np.float64)
+    if numpy_steps:
+        h = n * q + (1.0 - q) - 1.0
+        k = np.clip(np.floor(h), 0, n - 1).astype(np.int64)
+        return k, h - k
+    v = q * (n - 1)
+    k = np.floor(v).astype(np.int64)
+    return k, v - k
+
+
+def interpolate(a, b, t):
+    """Numpy's quantile interpolation, with equal or infinite ends kept (numpy gives NaN).
+
+    Between order statistics a <= b at weight t: a where t <= 0 or a == b (two +inf
+    included), +inf where b is +inf and t > 0, else numpy's two-sided lerp.
+    """
     with np.errstate(invalid="ignore"):
         d = b - a
         v = np.where(t < 0.5, a + d * t, b - d * (1.0 - t))
     v = np.where(np.isposinf(b) & (t > 0), np.inf, v)
-    return np.where((t == 0) | (a == b), a, v)
+    return np.where((t <= 0) | (a == b), a, v)
 
 
-def quantiles(x, axis=0, qs=QUANTILES) -> np.ndarray:
-    """Quantiles ``qs`` over ``axis`` by numpy's linear method, with +inf kept (not NaN)."""
-    x = np.moveaxis(np.asarray(x, dtype=np.float64), axis, 0)
-    n = x.shape[0]
-    v = np.asarray(qs, dtype=np.float64) * (n - 1)
-    ks = np.floor(v).astype(np.int64)
-    ts = v - ks
-    srt = np.sort(x, axis=0)
-    lo, hi = srt[ks], srt[np.minimum(ks + 1, n - 1)]
-    return _lerp(lo, hi, ts.reshape((-1,) + (1,) * (x.ndim - 1)))
+def quantiles(x, axis=0, qs=QUANTILES, *, numpy_steps: bool = False) -> np.ndarray:
+    """Quantiles ``qs`` over ``axis`` by numpy's linear method, with +inf kept (not NaN).
+
+    Returns an array of shape (len(qs), *rest), rest the shape of ``x`` without ``axis``.
+    One partition along ``axis`` (no full sort); ``numpy_steps`` as in :func:`positions`.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[axis]
+    ks, ts = positions(n, qs, numpy_steps=numpy_steps)
+    his = np.minimum(ks + 1, n - 1)
+    part = np.partition(x, np.unique(np.concatenate([ks, his])), axis=axis)
+    lo = np.moveaxis(np.take(part, ks, axis=axis), axis, 0)
+    hi = np.moveaxis(np.take(part, his, axis=axis), axis, 0)
+    return interpolate(lo, hi, ts.reshape((-1,) + (1,) * (x.ndim - 1)))
 
 
 def _dim(da: xr.DataArray, own: str) -> str:

@@ -76,6 +76,7 @@ import numpy as np
 import xarray as xr
 
 from . import predict
+from .ranges import calibrated_ranges, extrapolation
 
 __all__ = [
     "BLOCK_ELEMENTS",
@@ -868,7 +869,7 @@ def extrapolation_warnings(run: xr.DataTree, grid: Grid) -> list[str]:
     ``predict.RANGE_MARGIN`` (a load below the range is no extrapolation); empty if the
     whole grid is inside.
     """
-    ranges = predict.calibrated_ranges(run)
+    ranges = calibrated_ranges(run)
     m, c = grid.material, grid.construction
     if not ranges:
         return [
@@ -880,7 +881,7 @@ def extrapolation_warnings(run: xr.DataTree, grid: Grid) -> list[str]:
     out = []
     for name, cond in grid.conditions.items():
         ends = np.array([np.min(cond.values), np.max(cond.values)], dtype=float)
-        flags, reasons = predict._extrapolation(ranges, m, c, {name: ends})
+        flags, reasons = extrapolation(ranges, m, c, {name: ends})
         for reason in dict.fromkeys(r for f, r in zip(flags, reasons, strict=True) if f):
             out.append(
                 f"extrapolation: the grid's {reason}; the calibration does not cover those "

@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
-from evertcal.calib import fit
+from evertcal.calib import fit, kernels
 from evertcal.calib import predict as pr
 from evertcal.calib.model import Settings
 from scipy import optimize, stats
@@ -532,7 +532,7 @@ def test_compiled_quantiles_equal_numpys_with_ties_and_infinities():
     for n, c in ((4000, 70), (1, 5), (2, 5), (601, 9), (5000, 3), (37, 11)):
         x = np.round(rng.normal(size=(n, c)), 1)  # ties
         x[rng.random((n, c)) < 0.1] = np.inf
-        mean, quant = pr._summarise(x)
+        mean, quant = kernels.summarise(x)
         # numpy's linear method, on a copy where +inf is a huge finite stand-in (numpy
         # interpolates inf - inf to NaN); the interval between two infinities is inf
         big = np.where(np.isinf(x), 1e300, x)
@@ -546,9 +546,9 @@ def test_numpy_fallback_of_the_summaries_agrees(monkeypatch):
     rng = np.random.default_rng(4)
     x = rng.lognormal(size=(3001, 40))
     x[rng.random(x.shape) < 0.07] = np.inf
-    want = pr._summarise(x)
-    monkeypatch.setattr(pr, "_numba", None)
-    got = pr._summarise(x)
+    want = kernels.summarise(x)
+    monkeypatch.setattr(kernels, "_numba", None)
+    got = kernels.summarise(x)
     np.testing.assert_array_equal(got[1], want[1])
     np.testing.assert_allclose(got[0], want[0], rtol=1e-13)
 
