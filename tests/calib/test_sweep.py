@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import xarray as xr
 import zarr
-from evertcal.calib import fit, predict
+from evertcal.calib import fit, predict, sweep_store
 from evertcal.calib import sweep as sw
 
 G = 9.80665  # standard gravity, m/s^2 (a mass given as a load is its weight)
@@ -441,7 +441,7 @@ def test_resume_keeps_finished_chunks_untouched(tmp_path, client):
     with pytest.raises(Interrupt):
         sw.sweep(run, grid, out, client=client, chunk=3, progress=progress)
     first = seen[0]
-    region = sw._region(first, grid.dims, grid.shape, sw.chunk_shape(grid.shape, 3))
+    region = sweep_store._region(first, grid.dims, grid.shape, sw.chunk_shape(grid.shape, 3))
     marker = zarr.open_array(str(out), path="hinge_fraction", mode="r+")
     index = tuple(region[d] for d in grid.dims)
     marker[index] = -1.0  # a value no computation gives: it survives only if not recomputed

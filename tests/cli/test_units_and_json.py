@@ -134,8 +134,9 @@ def test_no_command_writes_json_other_than_through_the_one_writer():
         "calib/fit.py",  # run attributes
         "calib/approx.py",  # run attributes
         "calib/contact.py",  # result attributes
-        "calib/predict.py",  # result attributes (draws per group)
-        "calib/sweep.py",  # the grid's canonical hash text and store attributes
+        "calib/prediction.py",  # result attributes (draws per group)
+        "calib/sweep.py",  # store attributes
+        "calib/sweep_grid.py",  # the grid's canonical hash text
         "calib/bench_sweep.py",  # store attributes
         "calib/_bench_ops.py",  # a child process's line to its parent
         "datasets/synthetic.py",  # the truth file, already allow_nan=False
