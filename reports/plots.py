@@ -2,7 +2,7 @@
 
 Every function takes numbers that are already computed and in display units
 (mm, kPa, MPa, N) and writes one PNG; none of them computes physics. The
-computations live in :mod:`evertcal.reports.calibration_report`.
+computations live in :mod:`evertcal.reports.validation` and the section modules.
 """
 
 from __future__ import annotations
