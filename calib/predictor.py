@@ -19,7 +19,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import contact as _contact
-from . import predict as _predict
+from . import kernels as _kernels
+from . import prediction as _prediction
+from . import ranges as _ranges
 from .draws import posterior, posterior_parameters
 
 __all__ = ["Predictor"]
@@ -55,7 +57,7 @@ class Predictor:
     def _group(self, material, construction):
         key = (str(material), str(construction))
         if key not in self._checked:
-            self._ranges = _predict._check_pairs(self.run, [key])
+            self._ranges = _ranges.check_pairs(self.run, [key])
             self._checked.add(key)
         return key
 
@@ -78,18 +80,18 @@ class Predictor:
         """
         key = self._group(material, construction)
         params = self._params_of(key, 0)  # predict() subsamples with seed 0
-        (q, length_, p, r, t), _ = _predict._condition_arrays(
+        (q, length_, p, r, t), _ = _ranges.condition_arrays(
             load, length, pressure, radius, thickness
         )
-        prob, y = _predict.evaluate(params, q, length_, p, r, t)
+        prob, y = _prediction.evaluate(params, q, length_, p, r, t)
         out = {"collapse_law": params["collapse_law"]}
         for name, x in (("collapse_probability", prob), ("tip_deflection", y)):
             if name == "collapse_probability" and params["collapse_law"] == "none":
                 continue
-            mean, quant = _predict._summarise(x)
+            mean, quant = _kernels.summarise(x)
             out[name] = np.column_stack([mean, quant.T])
         values = {"load": q, "length": length_, "pressure": p, "radius": r, "thickness": t}
-        out["extrapolation"], _ = _predict._extrapolation(self._ranges, *key, values)
+        out["extrapolation"], _ = _ranges.extrapolation(self._ranges, *key, values)
         return out
 
     def contact(
