@@ -184,12 +184,15 @@ def _check_specimen(run, post: xr.Dataset, specimen, material, construction) -> 
     return specimen
 
 
-def _noise_draws(post, index, material, noise, n) -> tuple[np.ndarray, str]:
+def _noise_draws(post, index, material, construction, noise, n) -> tuple[np.ndarray, str]:
     if noise is not None:
         return np.full(n, noise), "the caller's noise"
     if "sigma_marker" in post:
         return _flat(post["sigma_marker"], index), "posterior sigma_marker"
-    return _flat(post["sigma"].sel(material=str(material)), index), "posterior sigma[material]"
+    sigma = post["sigma"].sel(material=str(material))
+    if "construction" in sigma.dims:  # tip noise per material x construction
+        return _flat(sigma.sel(construction=str(construction)), index), "posterior sigma[group]"
+    return _flat(sigma, index), "posterior sigma[material]"
 
 
 def _true_displacement(d: np.ndarray, sigma: np.ndarray, length: float, rng) -> np.ndarray:
@@ -248,7 +251,7 @@ def _setup(run, post, material, construction, specimen, max_draws, seed, sigma_u
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
     tube = _tube(params, post, index, specimen, rng)
     n = tube["modulus"].size
-    sigma, noise_source = _noise_draws(post, index, material, sigma_user, n)
+    sigma, noise_source = _noise_draws(post, index, material, construction, sigma_user, n)
     after = rng.bit_generator.state
 
     def fresh():

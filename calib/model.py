@@ -4,7 +4,11 @@ Terms, each built only when its observables are present:
 
 ``tip``
     Tip deflections of the sweep scenes (load, length, pressure): Normal
-    around y = Q L^3 / (3 pi E_s t R^3) h(xi_L / s_s) with noise ``sigma[material]``.
+    around y = Q L^3 / (3 pi E_s t R^3) h(xi_L / s_s) with noise
+    ``sigma[material, construction]`` (``Settings.noise_groups = "group"``, the default:
+    one group's misfit then inflates its own noise scale, not its neighbours', so it
+    does not move the weight the other group's data carry), or ``sigma[material]``
+    (``noise_groups = "material"``).
 ``slope``
     Tip slopes, where a ``tip_slope`` column gives them: Normal around
     Q L^2 / (2 pi E_s t R^3) g(xi_L / s_s) with noise ``sigma_slope``.
@@ -85,6 +89,7 @@ __all__ = [
 ]
 
 COLLAPSE_LAWS = ("load", "displacement")
+NOISE_GROUPS = ("group", "material")  # tip noise per material x construction, or per material
 CONSTRUCTIONS = ("everted", "straight")
 SWEEP_SCENES = ("load_sweep", "length_sweep", "pressure_sweep")
 COLLAPSE_SCENES = (*SWEEP_SCENES, "profile")
@@ -103,6 +108,7 @@ class Settings:
     specimen_modulus: bool = True
     threshold_resolution: float = THRESHOLD_RESOLUTION
     threshold_constructions: tuple[str, ...] = ("everted",)
+    noise_groups: str = "group"
 
     def __post_init__(self):
         cons = self.threshold_constructions
@@ -120,6 +126,10 @@ class Settings:
         if self.collapse_law not in COLLAPSE_LAWS:
             raise ValueError(
                 f"collapse_law must be one of {COLLAPSE_LAWS}, got {self.collapse_law!r}"
+            )
+        if self.noise_groups not in NOISE_GROUPS:
+            raise ValueError(
+                f"noise_groups must be one of {NOISE_GROUPS}, got {self.noise_groups!r}"
             )
         if self.law not in ("comer", "seed-eq8"):
             raise ValueError(f"law must be 'comer' or 'seed-eq8', got {self.law!r}")
@@ -456,7 +466,15 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 scale_s = _smoothmax1(f_s)
             else:
                 scale_s = pt.set_subtensor(scale_s[members], _smoothmax1(f_s))
-        sigma = PRIORS["sigma"].pymc("sigma", dims="material")
+        by_group = settings.noise_groups == "group"
+        sigma = PRIORS["sigma"].pymc(
+            "sigma", dims=("material", "construction") if by_group else "material"
+        )
+
+        def sigma_of(sp):
+            if by_group:
+                return sigma[data.spec_material[sp], data.spec_construction[sp]]
+            return sigma[data.spec_material[sp]]
 
         def tip_mean(sp, q, length, p, r, t):
             zeta = pt.minimum(q * length / (p * r**3) / scale_s[sp], XI_CAP)
@@ -471,7 +489,7 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             pm.Normal(
                 "tip",
                 mu=mu,
-                sigma=sigma[data.spec_material[d["spec"]]],
+                sigma=sigma_of(d["spec"]),
                 observed=d["y"],
                 dims="tip_obs",
             )

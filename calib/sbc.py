@@ -264,7 +264,8 @@ class Design:
         Under the displacement law every simulated construction is a threshold
         construction (``Settings.threshold_constructions``).
         """
-        extra = {}
+        # one tip noise per material, as the simulator draws it
+        extra = {"noise_groups": "material"}
         if self.collapse_law == "displacement":
             extra["threshold_constructions"] = self.constructions
         return Settings(self.collapse_law, threshold_resolution=self.threshold_resolution, **extra)

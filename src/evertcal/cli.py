@@ -309,6 +309,11 @@ def _calibrate(args, out: Path) -> int:
         print(f"\nrun written to {out}")
     for w in fit.diagnostic_warnings(diag):
         print(f"WARNING: {w}", file=sys.stderr)
+    from evertcal.calib import adequacy
+
+    # a group whose tip deflections the model does not describe (calib/adequacy.py)
+    for w in adequacy.misfit_warnings(tree):
+        print(f"WARNING: {w}", file=sys.stderr)
     return 0
 
 
@@ -370,7 +375,7 @@ def _cmd_compare(args) -> int:
 
 
 def _cmd_demo(args) -> int:
-    from evertcal.calib import fit
+    from evertcal.calib import adequacy, fit
     from evertcal.calib.model import COLLAPSE_LAWS, Settings
     from evertcal.datasets import default_truth, load_default
     from evertcal.reports import bench_forward
@@ -405,6 +410,8 @@ def _cmd_demo(args) -> int:
         runs[law] = tree
         note(f"run written to {path}")
         for w in fit.diagnostic_warnings(fit.diagnostics(tree)):
+            note(f"WARNING ({law}): {w}")
+        for w in adequacy.misfit_warnings(tree):
             note(f"WARNING ({law}): {w}")
     stage(3, "comparing the collapse laws by PSIS-LOO")
     comparison = fit.compare(runs)

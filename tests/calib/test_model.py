@@ -114,6 +114,7 @@ def test_displacement_law_adds_its_threshold(ds):
         ({"law": "euler"}, "law must be 'comer' or 'seed-eq8'"),
         ({"threshold_resolution": -0.1}, r"threshold_resolution must be in \[0, 1\]"),
         ({"threshold_resolution": "fine"}, "threshold_resolution must be in"),
+        ({"noise_groups": "specimen"}, r"noise_groups must be one of \('group', 'material'\)"),
     ],
 )
 def test_settings_reject_bad_values(kwargs, match):
@@ -162,7 +163,10 @@ def test_model_logp_equals_its_numpy_twin(ds):
         t["thickness"],
         e_s[t["spec"]],
     )
-    tip = stats.norm.logpdf(t["y"], mu, sigma[data.spec_material[t["spec"]]]).sum()
+    # the tip noise of each material x construction group (Settings.noise_groups = "group")
+    sp = t["spec"]
+    sd = sigma[data.spec_material[sp], data.spec_construction[sp]]
+    tip = stats.norm.logpdf(t["y"], mu, sd).sum()
     m = data.profile
     mu = forward.deflection_profile(
         m["x"],
@@ -246,7 +250,8 @@ def _displacement_joint_np(data, settings, v):
     mu = _capped_tip(
         t["load"], t["length"], t["pressure"] * scale[sp], t["radius"], t["thickness"], e_s[sp]
     )
-    total += stats.norm.logpdf(t["y"], mu, v["sigma"][data.spec_material[sp]]).sum()
+    sd = v["sigma"][data.spec_material[sp], data.spec_construction[sp]]
+    total += stats.norm.logpdf(t["y"], mu, sd).sum()
     # each threshold specimen's bracket, once: between the modelled deflections of its last
     # held and its collapsed step, seen through the resolution
     sp = c["spec"]
@@ -400,3 +405,34 @@ def test_tip_slope_term_equals_its_numpy_twin(ds):
 
 def test_no_slope_term_without_a_slope_column(ds):
     assert "slope" not in build_model(prepare(ds), Settings()).named_vars
+
+
+@pytest.mark.parametrize(
+    ("groups", "dims"), [("group", ("material", "construction")), ("material", ("material",))]
+)
+def test_tip_noise_per_group_or_per_material(ds, groups, dims):
+    data = prepare(_subset(ds, ["load_sweep"]))
+    model = build_model(data, Settings(noise_groups=groups))
+    assert model.named_vars_to_dims["sigma"] == dims
+    point = model.initial_point()
+    shape = point["sigma_log__"].shape  # distinct noise scales, so a wrong index shows
+    point["sigma_log__"] = np.log(np.arange(1, np.prod(shape) + 1) * 1e-3).reshape(shape)
+    f_s, log_e, sigma = _values(
+        model, ["specimen_collapse_factor", "specimen_log_modulus", "sigma"], point
+    )
+    t = data.tip
+    sp = t["spec"]
+    scale = 1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH)
+    mu = forward.tip_deflection(
+        t["load"],
+        t["length"],
+        t["pressure"] * scale[sp],
+        t["radius"],
+        t["thickness"],
+        np.exp(log_e)[sp],
+    )
+    m, c = data.spec_material[sp], data.spec_construction[sp]
+    sd = sigma[m, c] if groups == "group" else sigma[m]
+    want = stats.norm.logpdf(t["y"], mu, sd).sum()
+    got = model.point_logps(point, round_vals=12)["tip"]
+    np.testing.assert_allclose(got, want, rtol=1e-10)
