@@ -17,7 +17,7 @@ import numpy as np
 
 from .universal import DEGREE, NPIECES, PI_HI, PI_LO, U_SCALE, V_SCALE, XI_SPLIT
 
-__all__ = ["inverse", "tip", "universal"]
+__all__ = ["inverse", "tip", "universal", "weighted_tip"]
 
 _HALF_PI = 0.5 * PI_HI
 _LO = PI_LO
@@ -211,4 +211,168 @@ def tip(Q, L, p, R, t, E, coef: np.ndarray, mode: int, power: int) -> np.ndarray
     else:
         kernel = _tip_kernel if big else _tip_kernel_serial
         kernel(*flats, *strides, coef, mode, power, out)
+    return out.reshape(shape)
+
+
+# --------------------------------------------------------------------------- self-weight
+# The twin of forward/weight.py's numpy path for the tip deflection and the tip slope; the
+# equations are in that module's docstring.
+
+_SPLIT_UV = math.sqrt(math.pi / 4)
+
+
+@numba.njit(inline="always", **_opts)
+def _table_at(z, coef, scale):
+    """A one-side table [k, piece] of any degree at z (u or v, with its ``scale``)."""
+    s = z * scale
+    i = min(int(s), _NP - 1)
+    t = 2.0 * (s - i) - 1.0
+    deg = coef.shape[0] - 1
+    acc = coef[deg, i]
+    for k in range(deg - 1, -1, -1):
+        acc = acc * t + coef[k, i]
+    return acc
+
+
+@numba.njit(inline="always", **_opts)
+def _phi_at(xi, A, B, is_tip):
+    D = math.sqrt(A * A + 4.0 * B * xi)
+    return 2.0 * xi / ((A + D) * D) if is_tip else 1.0 / D
+
+
+@numba.njit(**_opts)
+def _nonlinear(
+    A, B, xil, coef_h, coef_g, pc_u, pc_v, mode_hg, mode_pc, ux, uw, vx, vw, pcu, is_tip
+):
+    """N of the tip deflection or tip slope, over the wrinkled range [pi/2, xil].
+
+    ``pcu``: pi c - 1 at the onset-side nodes of the full interval u in [0, sqrt(pi/4)],
+    which is the onset side's interval whenever xil > 3 pi / 4.
+    """
+    D = math.sqrt(A * A + 4.0 * B * math.pi)
+    r = 2.0 * math.pi / (A + D)
+    d3 = D * D * D
+    if is_tip:
+        fp = r / D
+        dp = 1.0 / (D * D) - 2.0 * B * r / d3
+    else:
+        fp = 1.0 / D
+        dp = -2.0 * B / d3
+    h = _eval(xil, coef_h, mode_hg, 1.0, math.inf)
+    g = _eval(xil, coef_g, mode_hg, 1.0, math.inf)
+    i1 = (g - 1.0) * xil * xil / (2.0 * math.pi)
+    i2 = (h - 1.0) * xil * xil * xil / (3.0 * math.pi)
+    total = fp * i1 + dp * (i2 - math.pi * i1)
+    full = xil > XI_SPLIT
+    half = 0.5 * _SPLIT_UV if full else 0.5 * math.sqrt(xil - _HALF_PI)
+    acc = 0.0
+    for j in range(ux.shape[0]):
+        u = half + half * ux[j]
+        xi = _HALF_PI + u * u
+        rho = _phi_at(xi, A, B, is_tip) - fp + dp * (math.pi - xi)
+        pcm1 = pcu[j] if full else _table_at(u, pc_u, U_SCALE) - 1.0
+        acc += uw[j] * xi * pcm1 * rho * (2.0 * u)
+    total += half * acc / math.pi
+    if full:
+        vb = math.sqrt((PI_HI - xil) + _LO)
+        half = 0.5 * (_SPLIT_UV - vb)
+        acc = 0.0
+        for j in range(vx.shape[0]):
+            v = vb + half + half * vx[j]
+            v2 = v * v
+            xi = PI_HI - v2
+            tv = _table_at(v, pc_v, V_SCALE)
+            rho = _phi_at(xi, A, B, is_tip) - fp + dp * v2
+            # (pi c - 1) 2 v with pi c = tv / v^3 (eq. 1) or tv / v (eq. 8), one division
+            f = 2.0 * (tv - v2 * v) / v2 if mode_pc == 2 else 2.0 * (tv - v)
+            acc += vw[j] * xi * f * rho
+        total += half * acc / math.pi
+    return total
+
+
+def _weighted_kernel_py(
+    Q, w, L, p, R, t, E, sQ, sw, sL, sp, sR, st, sE,
+    coef_h, coef_g, pc_u, pc_v, mode_hg, mode_pc, ux, uw, vx, vw, pcu, is_tip, relative, out,
+):  # fmt: skip
+    for j in numba.prange(out.shape[0]):
+        q = Q[j * sQ]
+        r = R[j * sR]
+        lv = L[j * sL]
+        pv = p[j * sp]
+        lr = lv / r
+        A = (q / pv) * lr / (r * r)
+        B = 0.5 * (w[j * sw] / pv) * lr * lr / r
+        xil = A + B
+        scale = (pv / E[j * sE]) * lv / t[j * st]
+        if is_tip:
+            scale *= lv
+            lin = A / (3.0 * math.pi) if relative else (A / 3.0 + B / 4.0) / math.pi
+        else:
+            lin = A / (2.0 * math.pi) if relative else (A / 2.0 + B / 3.0) / math.pi
+        nl = 0.0
+        if xil > _HALF_PI and xil < PI_HI:
+            nl = _nonlinear(
+                A, B, xil, coef_h, coef_g, pc_u, pc_v, mode_hg, mode_pc, ux, uw, vx, vw, pcu, is_tip
+            )
+        if relative and B > _HALF_PI and B < PI_HI:
+            if is_tip:  # under w alone phi is constant: N = dI_1 / (2 B)
+                nl -= (_eval(B, coef_g, mode_hg, 1.0, math.inf) - 1.0) * B / (4.0 * math.pi)
+            else:
+                nl -= _nonlinear(
+                    0.0,
+                    B,
+                    B,
+                    coef_h,
+                    coef_g,
+                    pc_u,
+                    pc_v,
+                    mode_hg,
+                    mode_pc,
+                    ux,
+                    uw,
+                    vx,
+                    vw,
+                    pcu,
+                    is_tip,
+                )
+        y = scale * (lin + nl)
+        if xil >= PI_HI:
+            y = math.inf
+        out[j] = 0.0 if (relative and q == 0.0) else y
+
+
+_weighted_kernel = numba.njit(parallel=True, **_opts)(_weighted_kernel_py)
+_weighted_kernel_serial = _serial(_weighted_kernel_py)
+
+
+def weighted_tip(
+    Q,
+    w,
+    L,
+    p,
+    R,
+    t,
+    E,
+    coef_h,
+    coef_g,
+    pc_u,
+    pc_v,
+    mode_hg,
+    mode_pc,
+    ux,
+    uw,
+    vx,
+    vw,
+    pcu,
+    is_tip,
+    relative,
+) -> np.ndarray:
+    """Tip deflection or tip slope under a tip load and self-weight (see forward/weight.py)."""
+    flats, strides, shape = flat_broadcast(Q, w, L, p, R, t, E)
+    out = np.empty(math.prod(shape))
+    kernel = _weighted_kernel if out.size >= PARALLEL_MIN else _weighted_kernel_serial
+    kernel(
+        *flats, *strides, coef_h, coef_g, pc_u, pc_v, mode_hg, mode_pc, ux, uw, vx, vw, pcu,
+        bool(is_tip), bool(relative), out,
+    )  # fmt: skip
     return out.reshape(shape)

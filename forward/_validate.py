@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["LAWS", "as_float", "check_law", "finite", "positive"]
+__all__ = ["LAWS", "as_float", "check_law", "finite", "nonnegative", "positive"]
 
 LAWS = ("comer", "seed-eq8")
 
@@ -62,6 +62,17 @@ def finite(name: str, value, unit: str) -> np.ndarray:
             f"{name} must be finite (in {unit}), got {_first_bad(arr, ~ok)!r}; "
             "any finite value, of either sign, is allowed"
         )
+    return arr
+
+
+def nonnegative(name: str, value, unit: str) -> np.ndarray:
+    """Check that every element of ``value`` is finite and >= 0, in SI ``unit``."""
+    arr = as_float(name, value)
+    if arr.size and arr.min() >= 0 and arr.max() < np.inf:
+        return arr
+    ok = np.isfinite(arr) & (arr >= 0)
+    if not ok.all():
+        raise ValueError(f"{name} must be finite and >= 0 {unit}, got {_first_bad(arr, ~ok)!r}")
     return arr
 
 
