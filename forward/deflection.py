@@ -60,7 +60,8 @@ def _tip(q, load, length, pressure, radius, thickness, modulus, law, method, wei
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     w = nonnegative("weight_per_length", weight, "N/m")
     if _weight.is_weightless(w):
-        return _tip_weightless(q, load, length, pressure, radius, thickness, modulus, law, method)
+        out = _tip_weightless(q, load, length, pressure, radius, thickness, modulus, law, method)
+        return _weight.widen(out, w)
     if method != "fast":
         raise ValueError(
             f"method must be 'fast' when weight_per_length > 0, got {method!r}: the "
@@ -263,7 +264,7 @@ def deflection_profile(
         Q, w, L, p, R, t, E = _weight.inputs(load, w, length, pressure, radius, thickness, modulus)
     _check_position(x, L)
     if _weight.is_weightless(w):
-        return _profile_weightless(x, Q, L, p, R, t, E, law)
+        return _weight.widen(_profile_weightless(x, Q, L, p, R, t, E, law), w)
     weightless = w == 0.0
     out = _weight.profile(
         x, np.where(weightless, np.abs(Q), Q), w, L, p, R, t, E, law, relative_to_unloaded

@@ -9,7 +9,18 @@ from .deflection import tip_deflection, tip_slope
 __all__ = ["tip_pose"]
 
 
-def tip_pose(load, length, pressure, radius, thickness, modulus, *, law="comer") -> np.ndarray:
+def tip_pose(
+    load,
+    length,
+    pressure,
+    radius,
+    thickness,
+    modulus,
+    *,
+    law="comer",
+    weight_per_length=0.0,
+    relative_to_unloaded=True,
+) -> np.ndarray:
     """Homogeneous transform of the tip frame in the root frame, shape (..., 3, 3).
 
     The root frame has its origin at the clamped root, x along the unloaded
@@ -24,14 +35,22 @@ def tip_pose(load, length, pressure, radius, thickness, modulus, *, law="comer")
     :func:`evertcal.forward.tip_deflection`; the new axis goes last. At and
     beyond collapse the translation is infinite and theta = pi / 2.
 
+    ``weight_per_length`` and ``relative_to_unloaded`` are as in
+    :func:`evertcal.forward.tip_deflection`: with w > 0 the pose is by default
+    that of the loaded tip relative to the unloaded, sagging tip (the deflection
+    and the slope both less their unloaded values, which add in small-rotation
+    theory); ``relative_to_unloaded=False`` gives the pose in the root frame.
+
     Examples
     --------
     >>> T = tip_pose(0.0, 0.3, 1e4, 0.0127, 5e-5, 2e8)
     >>> T.tolist()
     [[1.0, -0.0, 0.3], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     """
-    y = tip_deflection(load, length, pressure, radius, thickness, modulus, law=law)
-    theta = np.arctan(tip_slope(load, length, pressure, radius, thickness, modulus, law=law))
+    kw = {"law": law, "weight_per_length": weight_per_length}
+    kw["relative_to_unloaded"] = relative_to_unloaded
+    y = tip_deflection(load, length, pressure, radius, thickness, modulus, **kw)
+    theta = np.arctan(tip_slope(load, length, pressure, radius, thickness, modulus, **kw))
     L = np.broadcast_to(np.asarray(length, dtype=np.float64), y.shape)
     c, s = np.cos(theta), np.sin(theta)
     out = np.zeros((*y.shape, 3, 3))

@@ -331,6 +331,13 @@ def check_load_sign(Q: np.ndarray, w: np.ndarray) -> None:
         )
 
 
+def widen(out: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``out`` broadcast against the shape of ``w`` (the weightless path ignores w's shape)."""
+    if w.ndim == 0 or out.shape == np.broadcast_shapes(out.shape, w.shape):
+        return out
+    return np.array(np.broadcast_to(out, np.broadcast_shapes(out.shape, w.shape)))
+
+
 def is_weightless(w: np.ndarray) -> bool:
     """True when every w is 0: the caller takes today's tip-load-only path unchanged."""
     return not np.any(w)
