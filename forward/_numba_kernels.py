@@ -219,17 +219,29 @@ def tip(Q, L, p, R, t, E, coef: np.ndarray, mode: int, power: int) -> np.ndarray
 # equations are in that module's docstring.
 
 _SPLIT_UV = math.sqrt(math.pi / 4)
+# the truncated curvature tables' degrees (forward/weight.py DEGREE_U, DEGREE_V), fixed at
+# compile time so that the Horner loops unroll; weighted_tip checks the tables' shapes
+DEGREE_U, DEGREE_V = 10, 8
 
 
 @numba.njit(inline="always", **_opts)
-def _table_at(z, coef, scale):
-    """A one-side table [k, piece] of any degree at z (u or v, with its ``scale``)."""
-    s = z * scale
+def _table_u(z, coef):
+    s = z * U_SCALE
     i = min(int(s), _NP - 1)
     t = 2.0 * (s - i) - 1.0
-    deg = coef.shape[0] - 1
-    acc = coef[deg, i]
-    for k in range(deg - 1, -1, -1):
+    acc = coef[DEGREE_U, i]
+    for k in range(DEGREE_U - 1, -1, -1):
+        acc = acc * t + coef[k, i]
+    return acc
+
+
+@numba.njit(inline="always", **_opts)
+def _table_v(z, coef):
+    s = z * V_SCALE
+    i = min(int(s), _NP - 1)
+    t = 2.0 * (s - i) - 1.0
+    acc = coef[DEGREE_V, i]
+    for k in range(DEGREE_V - 1, -1, -1):
         acc = acc * t + coef[k, i]
     return acc
 
@@ -270,7 +282,7 @@ def _nonlinear(
         u = half + half * ux[j]
         xi = _HALF_PI + u * u
         rho = _phi_at(xi, A, B, is_tip) - fp + dp * (math.pi - xi)
-        pcm1 = pcu[j] if full else _table_at(u, pc_u, U_SCALE) - 1.0
+        pcm1 = pcu[j] if full else _table_u(u, pc_u) - 1.0
         acc += uw[j] * xi * pcm1 * rho * (2.0 * u)
     total += half * acc / math.pi
     if full:
@@ -281,7 +293,7 @@ def _nonlinear(
             v = vb + half + half * vx[j]
             v2 = v * v
             xi = PI_HI - v2
-            tv = _table_at(v, pc_v, V_SCALE)
+            tv = _table_v(v, pc_v)
             rho = _phi_at(xi, A, B, is_tip) - fp + dp * v2
             # (pi c - 1) 2 v with pi c = tv / v^3 (eq. 1) or tv / v (eq. 8), one division
             f = 2.0 * (tv - v2 * v) / v2 if mode_pc == 2 else 2.0 * (tv - v)
@@ -368,6 +380,8 @@ def weighted_tip(
     relative,
 ) -> np.ndarray:
     """Tip deflection or tip slope under a tip load and self-weight (see forward/weight.py)."""
+    if pc_u.shape[0] != DEGREE_U + 1 or pc_v.shape[0] != DEGREE_V + 1:
+        raise ValueError("the truncated curvature tables must have DEGREE_U and DEGREE_V")
     flats, strides, shape = flat_broadcast(Q, w, L, p, R, t, E)
     out = np.empty(math.prod(shape))
     kernel = _weighted_kernel if out.size >= PARALLEL_MIN else _weighted_kernel_serial

@@ -322,6 +322,8 @@ def inputs(load, weight_per_length, length, pressure, radius, thickness, modulus
 
 def check_load_sign(Q: np.ndarray, w: np.ndarray) -> None:
     """Q must be >= 0 wherever w > 0 (a load against gravity is not modelled)."""
+    if Q.size == 0 or Q.min() >= 0:  # one reduction on the common path
+        return
     bad = (Q < 0) & (w > 0)
     if bad.any():
         q = np.broadcast_to(Q, bad.shape)[bad].flat[0]
