@@ -18,6 +18,7 @@ from .universal import (
     slope_factor_derivative,
     wrinkle_angle,
 )
+from .weight import self_weight_tip_deflection
 
 __all__ = [
     "collapse_length",
@@ -33,6 +34,7 @@ __all__ = [
     "longitudinal_stress",
     "max_tip_deflection",
     "root_stress",
+    "self_weight_tip_deflection",
     "slope_factor",
     "slope_factor_derivative",
     "tip_deflection",
