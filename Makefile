@@ -25,7 +25,7 @@ test: $(STAMP)
 ## bench: every benchmark, ratios against baselines measured in the same run
 bench: $(STAMP)
 	$(BIN)/evertcal bench forward --out out/bench
-	$(BIN)/python -m evertcal.calib.bench_sweep --out out/bench
+	$(BIN)/evertcal bench sweep --out out/bench
 
 clean:
 	rm -rf out build *.egg-info

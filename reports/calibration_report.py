@@ -1312,7 +1312,7 @@ def seed_validation_rows(ds) -> list[dict]:
 
 
 def _maxima_table() -> str:
-    from .bench_forward import seed_maxima
+    from .seed_maxima import seed_maxima
 
     rows, worst = [], {}
     for s in seed_maxima():
@@ -1494,7 +1494,8 @@ def write_report(
         :func:`evertcal.calib.fit.compare` of the runs; computed here when two or more
         runs are given and it is not.
     forward_results : dict, optional
-        :func:`evertcal.reports.bench_forward.run`; the Numerics section needs it.
+        :func:`evertcal.bench.forward.run` (read from ``evertcal bench forward --out``);
+        the Numerics section needs it.
     truth : dict, optional
         The generator's truth of synthetic data, shown beside the posteriors.
     predictions : list of dict, optional

@@ -1,41 +1,6 @@
 """Fixtures shared by tests: a run built by hand (`hand_run`), and a short data file."""
 
-import json
-
-import numpy as np
 import pytest
-import xarray as xr
-
-
-def _make_run(draws=20, chains=2, materials=("LDPE", "nylon"), seed=0, nan_in=None):
-    """A saveable run of known draws with the attributes load_run checks."""
-    from evertcal.calib.model import Settings
-
-    rng = np.random.default_rng(seed)
-    shape = (chains, draws)
-    post = xr.Dataset(
-        {
-            "modulus": (
-                ("chain", "draw", "material"),
-                2e8 * np.exp(0.05 * rng.normal(size=(*shape, len(materials)))),
-            ),
-            "collapse_scatter": (("chain", "draw"), 0.05 + 0.02 * rng.random(shape)),
-        },
-        coords={"chain": np.arange(chains), "draw": np.arange(draws), "material": list(materials)},
-    )
-    if nan_in is not None and draws:
-        post[nan_in].values[0, -1, ...] = np.nan
-    tree = xr.DataTree.from_dict({"posterior": post})
-    tree.attrs.update(
-        {
-            "schema": "evertcal.run/1",
-            "evertcal_version": "test",
-            "created_utc": "2026-01-01T00:00:00+00:00",
-            "settings": json.dumps(Settings().to_dict()),
-            "excluded_rows": "{}",
-        }
-    )
-    return tree
 
 
 def _small_data(folder):
@@ -53,7 +18,15 @@ def _small_data(folder):
 
 @pytest.fixture
 def hand_run():
-    return _make_run
+    """:func:`evertcal.testing.hand_run` without calibration data (a run as load_run sees it)."""
+    from evertcal.testing import hand_run
+
+    def make(draws=20, chains=2, materials=("LDPE", "nylon"), seed=0, nan_in=None):
+        return hand_run(
+            draws=draws, chains=chains, materials=materials, seed=seed, nan_in=nan_in, data=False
+        )
+
+    return make
 
 
 @pytest.fixture

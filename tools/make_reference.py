@@ -38,4 +38,4 @@ def main(path: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(__file__).resolve().parents[1] / "reports" / "data" / "forward_reference.json")
+    main(Path(__file__).resolve().parents[1] / "bench" / "data" / "forward_reference.json")

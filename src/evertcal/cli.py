@@ -24,6 +24,8 @@ from .units import parse
 __all__ = ["main"]
 
 # evertcal.calib.fit.SAMPLERS, without importing PyMC to build the parser
+# evertcal.bench.NAMES
+BENCHMARKS = ("forward", "calibrate", "inference", "sweep", "ops")
 SAMPLER_CHOICES = ("nutpie", "pymc", "laplace", "advi", "fullrank_advi", "smc")
 
 
@@ -98,11 +100,12 @@ def _cmd_forward(args) -> int:
 
 
 def _cmd_bench(args) -> int:
+    progress = (lambda *a: None) if args.json else (lambda m: print(m, file=sys.stderr))
     if args.what == "forward":
-        from evertcal.reports import bench_forward, forward_report
+        from .bench import forward as module
+        from .reports import forward_report
 
-        progress = (lambda *a: None) if args.json else (lambda m: print(m, file=sys.stderr))
-        results = bench_forward.run(quick=args.quick, progress=progress)
+        results = module.run(quick=args.quick, progress=progress)
         index = forward_report.write(results, Path(args.out))
         if args.json:
             print(dumps(results["accuracy"]))
@@ -110,31 +113,62 @@ def _cmd_bench(args) -> int:
         _print_forward_bench(results)
         print(f"\nreport: {index}")
         return 0
-    if args.what in ("calibrate", "inference"):
-        if args.what == "calibrate":
-            from evertcal.calib import bench as module
+    if args.what == "calibrate":
+        from .bench import calibrate as module
 
-            def show(results):
-                _print_calibrate_bench(results)
-        else:
-            from evertcal.calib import bench_inference as module
-
-            def show(results):
-                print(module.format_table(results))
-
-        progress = (lambda *a: None) if args.json else (lambda m: print(m, file=sys.stderr))
         results = module.run(quick=args.quick, progress=progress)
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        path = out / f"bench_{args.what}.json"
-        write_json(results, path)
-        if args.json:
-            print(dumps(results))
-            return 0
-        show(results)
-        print(f"\nresults: {path}")
+        show = _print_calibrate_bench
+    elif args.what == "inference":
+        from .bench import inference as module
+
+        results = module.run(quick=args.quick, progress=progress)
+
+        def show(r):
+            print(module.format_table(r))
+    elif args.what == "sweep":
+        from .bench import sweep as module
+
+        large = args.large if args.large is not None else (0 if args.quick else 1e9)
+        if large < 0 or not math.isfinite(large):
+            raise ValueError(f"--large must be >= 0 evaluations, got {large!r}")
+        results = module.run(quick=args.quick, large=large or None, progress=progress)
+        show = _print_sweep_bench
+    else:
+        from .bench import ops as module
+
+        results = module.measure()
+        show = _print_ops_bench
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"bench_{args.what}.json"
+    write_json(results, path)
+    if args.json:
+        print(dumps(results))
         return 0
-    raise AssertionError(args.what)  # argparse restricts the choices
+    show(results)
+    print(f"\nresults: {path}")
+    return 0
+
+
+def _print_sweep_bench(results: dict) -> None:
+    scaling = results["scaling"]
+    print(f"throughput, 1 worker   {scaling['one']['evaluations_per_second']:.3g} evaluations/s")
+    print(f"throughput, 2 workers  {scaling['two']['evaluations_per_second']:.3g} evaluations/s")
+    print(f"ratio                  {scaling['ratio']:.2f}x")
+    for r in results["memory"]:
+        rss = r["worker_peak_rss_mib"]
+        print(f"peak worker RSS        {r['conditions']:>9} conditions: {rss} MiB")
+    if "large" in results:
+        r = results["large"]
+        print(
+            f"large sweep            {r['evaluations']:.3g} evaluations in {r['seconds']:.0f} s "
+            f"({r['evaluations_per_second']:.3g}/s)"
+        )
+    print(f"load average           start {results['load_start']}, end {results['load_end']}")
+
+
+def _print_ops_bench(results: dict) -> None:
+    print(dumps(results))
 
 
 def _print_calibrate_bench(results: dict) -> None:
@@ -373,8 +407,9 @@ def _cmd_demo(args) -> int:
     from evertcal.calib import fit
     from evertcal.calib.model import COLLAPSE_LAWS, Settings
     from evertcal.datasets import default_truth, load_default
-    from evertcal.reports import bench_forward
     from evertcal.reports.calibration_report import ALPHA, seed_predictions, write_report
+
+    from .bench import forward as bench_forward
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -478,7 +513,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_forward)
 
     p = sub.add_parser("bench", help="benchmarks with ratios against same-run baselines")
-    p.add_argument("what", choices=("forward", "calibrate", "inference"))
+    p.add_argument("what", choices=BENCHMARKS)
+    p.add_argument(
+        "--large",
+        type=float,
+        default=None,
+        help="sweep only: evaluations of the large sweep (default 1e9, or 0 with --quick); "
+        "0 skips it",
+    )
     p.add_argument(
         "--out", default="out/bench", help="directory for the report (default out/bench)"
     )

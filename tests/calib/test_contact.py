@@ -8,7 +8,6 @@ against the generator's hidden truth.
 
 import doctest
 import json
-from datetime import UTC, datetime
 
 import numpy as np
 import pytest
@@ -16,12 +15,12 @@ import xarray as xr
 from evertcal.calib import contact as contact_module
 from evertcal.calib import fit
 from evertcal.calib.contact import contact, default_positions
-from evertcal.calib.model import Settings
 from evertcal.datasets import default_truth, load_default
 from scipy import stats
 
-from evertcal import __version__, forward
+from evertcal import forward
 from evertcal.cli import main
+from evertcal.testing import KNOWN_SPECIMEN, known_run
 
 # the seed's obstacle scene: L = 0.305 m, p = 10.34 kPa, LDPE tubes
 L, P, R, T, E = 0.305, 10.34e3, 0.0127, 50.8e-6, 227e6
@@ -29,108 +28,12 @@ Q_MAX = np.pi * P * R**3 / L  # Q_max = pi p R^3 / L (seed eq. 7)
 BEAM = {"material": "LDPE", "construction": "everted", "radius": R, "thickness": T}
 EXACT = 1e-9  # relative: the inverse is one table evaluation, accurate to ~1e-14
 ROUND = 1e-14  # relative: closed forms, up to the rounding of a mean over equal draws
-SPECIMEN = "LDPE-everted-obstacle-1"
+SPECIMEN = KNOWN_SPECIMEN
 
 
 def smoothmax1(f):
     # the model's wrinkle scale, written out again here: 1 + 0.005 softplus((f - 1) / 0.005)
     return 1.0 + 0.005 * np.logaddexp(0.0, (np.asarray(f, dtype=float) - 1.0) / 0.005)
-
-
-def make_run(
-    modulus=E,
-    collapse_factor=0.87,
-    *,
-    n=50,
-    collapse_scatter=0.0,
-    modulus_scatter=0.0,
-    sigma_marker=5e-4,
-    sigma=(2e-3, 7e-3),
-    threshold=None,
-    threshold_scatter=0.0,
-    law="comer",
-    specimen_modulus=None,
-    data=True,
-):
-    """A run with n draws in one chain; the LDPE/everted group gets the given values.
-
-    The other groups get values that differ, so reading the wrong group shows.
-    """
-
-    def per_draw(v):
-        return np.broadcast_to(np.asarray(v, dtype=float), (n,)).reshape(1, n)
-
-    e = per_draw(modulus)
-    cf = per_draw(collapse_factor)
-    mats, cons = ["LDPE", "nylon"], ["everted", "straight"]
-    modulus_arr = np.stack([e, 0.5 * e], axis=-1)  # (1, n, material)
-    cf_arr = np.stack([np.stack([cf, cf + 0.2], -1), np.stack([cf - 0.1, cf + 0.25], -1)], -2)
-    post = {
-        "modulus": (("chain", "draw", "material"), modulus_arr),
-        "collapse_factor": (("chain", "draw", "material", "construction"), cf_arr),
-        "collapse_scatter": (("chain", "draw"), per_draw(collapse_scatter)),
-        "specimen_modulus_scatter": (("chain", "draw"), per_draw(modulus_scatter)),
-        "sigma": (("chain", "draw", "material"), np.stack([per_draw(s) for s in sigma], -1)),
-        "specimen_log_modulus": (
-            ("chain", "draw", "specimen"),
-            np.log(np.stack([per_draw(specimen_modulus or modulus), 0.5 * e], -1)),
-        ),
-        "specimen_collapse_factor": (
-            ("chain", "draw", "specimen"),
-            np.stack([cf, cf - 0.1], -1),
-        ),
-    }
-    if sigma_marker is not None:
-        post["sigma_marker"] = (("chain", "draw"), per_draw(sigma_marker))
-    collapse_law = "load"
-    if threshold is not None:
-        collapse_law = "displacement"
-        thr = per_draw(threshold)
-        post["displacement_threshold"] = (
-            ("chain", "draw", "material", "construction"),
-            np.stack([np.stack([thr, 2 * thr], -1), np.stack([1.5 * thr, 3 * thr], -1)], -2),
-        )
-        post["threshold_scatter"] = (("chain", "draw"), per_draw(threshold_scatter))
-    coords = {
-        "chain": [0],
-        "draw": np.arange(n),
-        "material": mats,
-        "construction": cons,
-        "specimen": [SPECIMEN, "nylon-everted-obstacle-1"],
-    }
-    tree = xr.DataTree.from_dict({"posterior": xr.Dataset(post, coords=coords)})
-    if data:
-        # LDPE/everted rows: tip deflections 5-45 mm at L = 0.254-0.357 m and one pressure,
-        # one of them an obstacle row
-        rows = {
-            "material": ["LDPE"] * 3 + ["nylon"],
-            "construction": ["everted"] * 4,
-            "specimen": [SPECIMEN] * 3 + ["nylon-everted-obstacle-1"],
-            "load": [0.02, 0.18, np.nan, 0.1],  # an obstacle row has no load
-            "tip_deflection": [0.005, 0.045, 0.03, 0.2],
-            "length": [0.254, 0.357, 0.305, 1.0],
-            "pressure": [P, P, P, 2 * P],
-            "radius": [R, R, R, R],
-            "thickness": [T, T, T, 1e-4],
-        }
-        ds = xr.Dataset(
-            {
-                k: ("obs", np.array(v, dtype=float))
-                for k, v in rows.items()
-                if k not in ("material", "construction", "specimen")
-            },
-            coords={k: ("obs", rows[k]) for k in ("material", "construction", "specimen")},
-        )
-        tree["evertcal_data"] = xr.DataTree(ds)
-    tree.attrs.update(
-        {
-            "schema": fit.SCHEMA,
-            "evertcal_version": __version__,
-            "settings": json.dumps(Settings(collapse_law=collapse_law, law=law).to_dict()),
-            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-        }
-    )
-    return tree
 
 
 def ev(ds, name, stat="mean"):
@@ -152,7 +55,7 @@ def ev(ds, name, stat="mean"):
 def test_one_point_posterior_recovers_the_load_exactly(q, cf):
     s = smoothmax1(cf)
     d = float(forward.tip_deflection(q, L, P * s, R, T, E))
-    ds = contact(make_run(E, cf), d, L, P, **BEAM, noise=0.0)
+    ds = contact(known_run(E, cf), d, L, P, **BEAM, noise=0.0)
     for stat in ("mean", "q05", "q95"):
         assert ev(ds, "load", stat) == pytest.approx(q, rel=EXACT)
     assert ev(ds, "buckled_probability") == 0.0
@@ -163,7 +66,7 @@ def test_round_trip_at_the_median_modulus_lies_in_the_band():
     draws = E * np.exp(rng.normal(0.0, 0.05, size=400))
     q = 0.15
     d = float(forward.tip_deflection(q, L, P * smoothmax1(0.87), R, T, np.median(draws)))
-    ds = contact(make_run(draws, n=400), d, L, P, **BEAM, specimen="typical")
+    ds = contact(known_run(draws, n=400), d, L, P, **BEAM, specimen="typical")
     assert ev(ds, "load", "q05") < q < ev(ds, "load", "q95")
 
 
@@ -174,7 +77,7 @@ def test_below_wrinkling_the_band_is_the_modulus_band_times_the_classical_beam()
     rng = np.random.default_rng(2)
     draws = E * np.exp(rng.normal(0.0, 0.1, size=300))
     d = 0.008
-    ds = contact(make_run(draws, n=300), d, L, P, **BEAM, specimen="typical", noise=0.0)
+    ds = contact(known_run(draws, n=300), d, L, P, **BEAM, specimen="typical", noise=0.0)
     k = 3 * np.pi * R**3 * T * d / L**3
     assert float(np.max(draws)) * k < 0.5 * Q_MAX  # every draw stays below wrinkling
     for stat, want in (
@@ -189,7 +92,7 @@ def test_profile_and_pose_are_the_forward_model_at_the_recovered_load():
     q, cf = 0.15, 0.87
     ps = P * smoothmax1(cf)
     d = float(forward.tip_deflection(q, L, ps, R, T, E))
-    ds = contact(make_run(E, cf), d, L, P, **BEAM, noise=0.0)
+    ds = contact(known_run(E, cf), d, L, P, **BEAM, noise=0.0)
     x = np.arange(13) * 0.0254  # the seed's markers every 2.54 cm from the tip, for 0.305 m
     np.testing.assert_allclose(ds["position"].values, x, rtol=0, atol=1e-15)
     want = forward.deflection_profile(x, q, L, ps, R, T, E)
@@ -208,7 +111,7 @@ def test_profile_and_pose_are_the_forward_model_at_the_recovered_load():
 def test_given_positions_are_evaluated():
     x = np.array([0.0, 0.1, L])
     d = 0.02
-    ds = contact(make_run(), d, L, P, **BEAM, noise=0.0, positions=x)
+    ds = contact(known_run(), d, L, P, **BEAM, noise=0.0, positions=x)
     q = float(forward.load_from_tip_deflection(d, L, P * smoothmax1(0.87), R, T, E))
     want = forward.deflection_profile(x, q, L, P * smoothmax1(0.87), R, T, E)
     np.testing.assert_allclose(ds["profile"].sel(stat="mean").values, want, rtol=EXACT)
@@ -231,7 +134,7 @@ def test_default_positions_follow_the_seed_markers():
 def test_beyond_the_hinge_the_tube_is_a_straight_line_carrying_the_collapse_load():
     # eqs. 8-9 as printed have a finite maximum deflection; f = 1.5 makes the hinge come
     # first (s = smoothmax(1, 1.5) equals 1.5 to the last bit)
-    run = make_run(E, 1.5, law="seed-eq8")
+    run = known_run(E, 1.5, law="seed-eq8")
     d_max = float(forward.max_tip_deflection(L, 1.5 * P, T, E, law="seed-eq8"))
     d = 1.2 * d_max
     ds = contact(run, d, L, P, **BEAM, noise=0.0)
@@ -247,7 +150,7 @@ def test_beyond_the_hinge_the_tube_is_a_straight_line_carrying_the_collapse_load
 def test_an_everted_tube_buckles_at_its_collapse_factor_and_carries_that_load():
     # under eq. 1 the hinge is at infinity: the load law's f pi p R^3 decides
     d = float(forward.tip_deflection(0.9 * Q_MAX, L, P, R, T, E))
-    ds = contact(make_run(E, 0.87), d, L, P, **BEAM, noise=0.0)
+    ds = contact(known_run(E, 0.87), d, L, P, **BEAM, noise=0.0)
     assert ev(ds, "buckled_probability") == 1.0
     assert ev(ds, "load") == pytest.approx(0.87 * Q_MAX, rel=ROUND)
 
@@ -256,7 +159,7 @@ def test_straddling_the_hinge_buckles_the_fraction_of_draws_beyond_it():
     rng = np.random.default_rng(3)
     draws = E * np.exp(rng.normal(0.0, 0.1, size=200))
     d = float(forward.max_tip_deflection(L, 1.5 * P, T, np.median(draws), law="seed-eq8"))
-    run = make_run(draws, 1.5, n=200, law="seed-eq8")
+    run = known_run(draws, 1.5, n=200, law="seed-eq8")
     ds = contact(run, d, L, P, **BEAM, noise=0.0, specimen="typical")
     # independently: a draw has buckled where d reaches its own maximum deflection
     want = np.mean(d >= forward.max_tip_deflection(L, 1.5 * P, T, draws, law="seed-eq8"))
@@ -267,7 +170,7 @@ def test_straddling_the_hinge_buckles_the_fraction_of_draws_beyond_it():
 def test_straddling_the_collapse_factor_buckles_the_fraction_of_draws_below_it():
     cf = np.linspace(0.80, 0.95, 200)
     d = float(forward.tip_deflection(0.87 * Q_MAX, L, P, R, T, E))
-    ds = contact(make_run(E, cf, n=200), d, L, P, **BEAM, noise=0.0, specimen="typical")
+    ds = contact(known_run(E, cf, n=200), d, L, P, **BEAM, noise=0.0, specimen="typical")
     q = forward.load_from_tip_deflection(d, L, P * smoothmax1(cf), R, T, E)
     buckled = q >= cf * Q_MAX
     assert 0 < buckled.sum() < cf.size
@@ -278,7 +181,7 @@ def test_straddling_the_collapse_factor_buckles_the_fraction_of_draws_below_it()
 def test_displacement_law_buckles_at_the_threshold_and_carries_its_load():
     thr = np.linspace(0.030, 0.050, 100)
     d = 0.04
-    run = make_run(E, 0.87, n=100, threshold=thr)
+    run = known_run(E, 0.87, n=100, threshold=thr)
     ds = contact(run, d, L, P, **BEAM, noise=0.0, specimen="typical")
     s = smoothmax1(0.87)
     buckled = d >= thr
@@ -297,7 +200,7 @@ def test_new_tube_buckles_with_the_population_probability():
     # buckles with probability Phi((log(Q(d) / Q_max) - log f) / 0.03)
     n, sc = 4000, 0.03
     d = float(forward.tip_deflection(0.87 * Q_MAX, L, P, R, T, E))
-    ds = contact(make_run(E, 0.87, n=n, collapse_scatter=sc), d, L, P, **BEAM, noise=0.0)
+    ds = contact(known_run(E, 0.87, n=n, collapse_scatter=sc), d, L, P, **BEAM, noise=0.0)
     q = float(forward.load_from_tip_deflection(d, L, P * smoothmax1(0.87), R, T, E))
     want = stats.norm.cdf((np.log(q / Q_MAX) - np.log(0.87)) / sc)
     assert 0.2 < want < 0.8
@@ -310,7 +213,7 @@ def test_new_tube_buckles_with_the_population_probability():
 def test_new_tube_band_carries_the_specimen_modulus_scatter():
     # below wrinkling Q is proportional to E, so log Q of a new tube is Normal(log Q0, 0.1)
     n, sc, d = 4000, 0.1, 0.006
-    ds = contact(make_run(E, n=n, modulus_scatter=sc), d, L, P, **BEAM, noise=0.0)
+    ds = contact(known_run(E, n=n, modulus_scatter=sc), d, L, P, **BEAM, noise=0.0)
     q0 = 3 * np.pi * E * R**3 * T * d / L**3
     # standard error of an empirical 5 % quantile in units of sd: sqrt(.05 .95 / n) / phi(1.645)
     tol = 4 * np.sqrt(0.05 * 0.95 / n) / stats.norm.pdf(1.645) * sc
@@ -318,7 +221,7 @@ def test_new_tube_band_carries_the_specimen_modulus_scatter():
     assert np.log(ev(ds, "load", "q05") / q0) == pytest.approx(-z * sc, abs=tol)
     assert np.log(ev(ds, "load", "q95") / q0) == pytest.approx(z * sc, abs=tol)
     typical = contact(
-        make_run(E, n=n, modulus_scatter=sc), d, L, P, **BEAM, noise=0.0, specimen="typical"
+        known_run(E, n=n, modulus_scatter=sc), d, L, P, **BEAM, noise=0.0, specimen="typical"
     )
     assert ev(typical, "load", "q05") == pytest.approx(q0, rel=EXACT)
 
@@ -326,7 +229,7 @@ def test_new_tube_band_carries_the_specimen_modulus_scatter():
 def test_a_calibrated_specimen_uses_its_own_modulus():
     e_s = 1.2 * E
     d = 0.02
-    run = make_run(E, specimen_modulus=e_s)
+    run = known_run(E, specimen_modulus=e_s)
     ds = contact(run, d, L, P, **BEAM, noise=0.0, specimen=SPECIMEN)
     want = forward.load_from_tip_deflection(d, L, P * smoothmax1(0.87), R, T, e_s)
     assert ev(ds, "load") == pytest.approx(float(want), rel=EXACT)
@@ -337,7 +240,7 @@ def test_a_calibrated_specimen_uses_its_own_modulus():
 
 def test_displacement_noise_widens_the_band_as_the_classical_beam_says():
     n, sigma, d = 4000, 1e-3, 0.006
-    ds = contact(make_run(E, n=n), d, L, P, **BEAM, noise=sigma)
+    ds = contact(known_run(E, n=n), d, L, P, **BEAM, noise=sigma)
     k = 3 * np.pi * E * R**3 * T / L**3  # Q = k d below wrinkling
     tol = 4 * np.sqrt(0.05 * 0.95 / n) / stats.norm.pdf(1.645) * sigma
     assert ev(ds, "load", "q05") / k == pytest.approx(d - 1.645 * sigma, abs=tol)
@@ -347,12 +250,12 @@ def test_displacement_noise_widens_the_band_as_the_classical_beam_says():
 
 def test_the_noise_defaults_to_sigma_marker_then_to_sigma():
     d = 0.02
-    with_marker = make_run(n=200, sigma_marker=1e-3)
+    with_marker = known_run(n=200, sigma_marker=1e-3)
     a = contact(with_marker, d, L, P, **BEAM)
     b = contact(with_marker, d, L, P, **BEAM, noise=1e-3)
     assert a.attrs["noise_source"] == "posterior sigma_marker"
     xr.testing.assert_equal(a[["load", "profile"]], b[["load", "profile"]])
-    without = make_run(n=200, sigma_marker=None, sigma=(2e-3, 7e-3))
+    without = known_run(n=200, sigma_marker=None, sigma=(2e-3, 7e-3))
     c = contact(without, d, L, P, **BEAM)
     assert c.attrs["noise_median"] == 2e-3  # LDPE's, not nylon's
     xr.testing.assert_equal(c[["load"]], contact(without, d, L, P, **BEAM, noise=2e-3)[["load"]])
@@ -362,7 +265,7 @@ def test_the_noise_defaults_to_sigma_marker_then_to_sigma():
 
 
 def test_several_displacements_give_a_leading_dimension():
-    run = make_run()
+    run = known_run()
     d = [0.01, 0.03]
     ds = contact(run, d, L, P, **BEAM, noise=0.0)
     assert ds["load"].dims == ("displacement", "stat")
@@ -374,7 +277,7 @@ def test_several_displacements_give_a_leading_dimension():
 
 
 def test_same_seed_same_result_and_max_draws_thins():
-    run = make_run(n=200, collapse_scatter=0.05, modulus_scatter=0.1)
+    run = known_run(n=200, collapse_scatter=0.05, modulus_scatter=0.1)
     a = contact(run, 0.03, L, P, **BEAM, seed=4)
     xr.testing.assert_identical(a, contact(run, 0.03, L, P, **BEAM, seed=4))
     assert ev(a, "load") != ev(contact(run, 0.03, L, P, **BEAM, seed=5), "load")
@@ -384,7 +287,7 @@ def test_same_seed_same_result_and_max_draws_thins():
 def test_extrapolation_is_flagged_per_condition():
     # the calibration rows of LDPE/everted: tip deflections 5-45 mm, lengths 0.254-0.357 m;
     # flagged beyond a 10 % margin, as predictions are (calib.predict.RANGE_MARGIN)
-    run = make_run()
+    run = known_run()
     inside = contact(run, [0.001, 0.049], L, P, **BEAM)
     assert not inside["extrapolation"].values.any()
     assert inside.attrs["warnings"] == []
@@ -397,14 +300,14 @@ def test_extrapolation_is_flagged_per_condition():
     long = contact(run, 0.01, 0.4, P, **BEAM)
     assert bool(long["extrapolation"])
     assert "length 0.4 m is above the calibrated 0.254 m to 0.357 m" in long.attrs["warnings"][0]
-    bare = contact(make_run(data=False), 0.01, L, P, **BEAM)
+    bare = contact(known_run(data=False), 0.01, L, P, **BEAM)
     assert bool(bare["extrapolation"])
     assert "carries no calibration data" in bare.attrs["warnings"][0]
 
 
 def test_a_group_without_calibration_rows_is_refused():
     with pytest.raises(ValueError, match=r"\('LDPE', 'straight'\) has no calibration data"):
-        contact(make_run(), 0.01, L, P, **{**BEAM, "construction": "straight"})
+        contact(known_run(), 0.01, L, P, **{**BEAM, "construction": "straight"})
 
 
 # --- errors ------------------------------------------------------------------------------
@@ -437,14 +340,14 @@ def test_a_group_without_calibration_rows_is_refused():
 def test_invalid_input_raises(change, match):
     kw = {"displacement": 0.02, "length": L, "pressure": P, **BEAM, **change}
     with pytest.raises(ValueError, match=match):
-        contact(make_run(), kw.pop("displacement"), kw.pop("length"), kw.pop("pressure"), **kw)
+        contact(known_run(), kw.pop("displacement"), kw.pop("length"), kw.pop("pressure"), **kw)
 
 
 def test_a_run_must_be_a_datatree_and_a_specimen_a_string():
     with pytest.raises(TypeError, match=r"run must be an xarray\.DataTree"):
         contact(xr.Dataset(), 0.02, L, P, **BEAM)
     with pytest.raises(TypeError, match="specimen must be a string, got 3"):
-        contact(make_run(), 0.02, L, P, **BEAM, specimen=3)
+        contact(known_run(), 0.02, L, P, **BEAM, specimen=3)
 
 
 # --- command line ------------------------------------------------------------------------
@@ -470,7 +373,7 @@ CLI = [
 @pytest.fixture(scope="module")
 def run_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("contact") / "run.nc"
-    return fit.save_run(make_run(n=100, modulus_scatter=0.1), path)
+    return fit.save_run(known_run(n=100, modulus_scatter=0.1), path)
 
 
 def test_cli_json_has_the_documented_shape(run_file, capsys):

@@ -21,6 +21,7 @@ from scipy import optimize, stats
 
 from evertcal import forward
 from evertcal.cli import main
+from evertcal.testing import hand_run
 
 MATERIALS = ["LDPE", "nylon"]
 CONSTRUCTIONS = ["everted", "straight"]
@@ -37,93 +38,9 @@ ALPHA_RTOL = 1e-9
 BRENTQ_RTOL = 1e-10
 
 
-def make_run(
-    collapse_law="load",
-    *,
-    chains=2,
-    draws=100,
-    seed=1,
-    law="comer",
-    threshold=(0.04, 0.08, 0.05, 0.09),
-    pairs=None,
-    data=True,
-    specimen_scatter=True,
-):
-    """A run with known draws, the coordinates of a real one, and saveable attributes."""
-    rng = np.random.default_rng(seed)
-    shape = (chains, draws)
-    post = xr.Dataset(
-        {
-            "modulus": (
-                ("chain", "draw", "material"),
-                np.array([204e6, 124e6]) * np.exp(0.05 * rng.normal(size=(*shape, 2))),
-            ),
-            "collapse_factor": (
-                ("chain", "draw", "material", "construction"),
-                np.array([[0.8, 1.05], [0.85, 1.07]])
-                * np.exp(0.03 * rng.normal(size=(*shape, 2, 2))),
-            ),
-            "collapse_scatter": (("chain", "draw"), 0.05 + 0.02 * rng.random(shape)),
-        },
-        coords={
-            "chain": np.arange(chains),
-            "draw": np.arange(draws),
-            "material": MATERIALS,
-            "construction": CONSTRUCTIONS,
-        },
-    )
-    if specimen_scatter:
-        post["specimen_modulus_scatter"] = (("chain", "draw"), 0.05 + 0.01 * rng.random(shape))
-    if collapse_law == "displacement":
-        # as the model writes it: the everted tubes collapse at a threshold and have no
-        # collapse factor; the straight ones keep the load law
-        thr = np.reshape(threshold, (2, 2)) * np.exp(0.05 * rng.normal(size=(*shape, 2, 2)))
-        post["displacement_threshold"] = (
-            ("chain", "draw", "material", "threshold_construction"),
-            thr[..., :1],
-        )
-        post["threshold_scatter"] = (("chain", "draw"), 0.1 + 0.02 * rng.random(shape))
-        cf = post["collapse_factor"].sel(construction=["straight"]).values
-        post = post.drop_vars(["collapse_factor", "construction"])
-        post["collapse_factor"] = (("chain", "draw", "material", "factor_construction"), cf)
-        post = post.assign_coords(
-            threshold_construction=["everted"], factor_construction=["straight"]
-        )
-    children = {"posterior": post}
-    if data:
-        pairs = pairs or [(m, c) for m in MATERIALS for c in CONSTRUCTIONS]
-        rows = {k: [] for k in ("material", "construction", *pr.CONDITIONS)}
-        for m, c in pairs:
-            # two rows per group span the calibrated range; an obstacle row has no load
-            for load, length, pressure in (
-                (0.04, 0.25, 7e3),
-                (0.2, 0.36, 28e3),
-                (np.nan, 0.3, 1e4),
-            ):
-                t = T if m == "LDPE" else 120e-6
-                for k, v in zip(rows, (m, c, load, length, pressure, R, t), strict=True):
-                    rows[k].append(v)
-        children["evertcal_data"] = xr.Dataset(
-            {k: ("obs", np.asarray(rows[k], dtype=float)) for k in pr.CONDITIONS},
-            coords={
-                k: ("obs", np.asarray(rows[k], dtype=str)) for k in ("material", "construction")
-            },
-        )
-    tree = xr.DataTree.from_dict(children)
-    tree.attrs.update(
-        {
-            "schema": "evertcal.run/1",
-            "evertcal_version": "test",
-            "created_utc": "2026-01-01T00:00:00+00:00",
-            "settings": json.dumps(Settings(collapse_law=collapse_law, law=law).to_dict()),
-        }
-    )
-    return tree
-
-
 @pytest.fixture(scope="module")
 def runs():
-    return {law: make_run(law) for law in ("load", "displacement")}
+    return {law: hand_run(law) for law in ("load", "displacement")}
 
 
 def draws_of(run, name, **sel):
@@ -232,7 +149,7 @@ def test_posterior_parameters_of_a_threshold_group(runs):
 def test_only_the_threshold_constructions_collapse_at_a_displacement():
     # the model defines the threshold over the constructions it governs (everted by
     # default, calib/model.py); the others keep the load law, in prediction too
-    run = make_run("displacement")
+    run = hand_run("displacement")
     thr = run["posterior"]["displacement_threshold"].rename(threshold_construction="construction")
     everted = pr.posterior_parameters(run, "nylon", "everted")
     straight = pr.posterior_parameters(run, "nylon", "straight")
@@ -251,7 +168,7 @@ def test_only_the_threshold_constructions_collapse_at_a_displacement():
 
 
 def test_posterior_parameters_without_specimen_scatter():
-    p = pr.posterior_parameters(make_run(specimen_scatter=False), "LDPE", "everted")
+    p = pr.posterior_parameters(hand_run(specimen_scatter=False), "LDPE", "everted")
     np.testing.assert_array_equal(p["modulus_scatter"], np.zeros(200))
 
 
@@ -438,7 +355,7 @@ def test_groups_are_predicted_with_their_own_draws(runs):
 
 
 def test_predict_names_the_law_of_each_condition():
-    run = make_run("displacement")
+    run = hand_run("displacement")
     cols = {"material": "nylon", "construction": ["everted", "straight"], "load": 0.1, **COND}
     cols["thickness"] = 120e-6
     ds = pr.predict(run, cols)
@@ -479,7 +396,7 @@ def test_extrapolation_is_flagged_with_a_reason(runs):
 
 
 def test_a_run_without_data_flags_everything():
-    ds = pr.predict(make_run(data=False), table())
+    ds = pr.predict(hand_run(data=False), table())
     assert ds["extrapolation"].all()
     assert "range is unknown" in str(ds["extrapolation_reason"].values[0])
 
@@ -487,7 +404,7 @@ def test_a_run_without_data_flags_everything():
 def test_pairs_not_in_the_run_are_never_answered(runs):
     with pytest.raises(ValueError, match=r"material 'PVC' is not in the run"):
         pr.predict(runs["load"], table(m=np.array(["LDPE"] * 8 + ["PVC"])))
-    run = make_run(pairs=[("LDPE", "everted"), ("nylon", "everted")])
+    run = hand_run(pairs=[("LDPE", "everted"), ("nylon", "everted")])
     with pytest.raises(ValueError, match=r"\('LDPE', 'straight'\) has no calibration data"):
         pr.predict(run, table(c="straight"))
 
@@ -619,7 +536,7 @@ def per_draw_brentq(run, solve_for, alpha, given):
 @pytest.mark.parametrize("collapse_law", ["load", "displacement"])
 @pytest.mark.parametrize("solve_for", ["load", "length", "pressure"])
 def test_allowable_meets_alpha_and_its_band_matches_brentq(collapse_law, solve_for):
-    run = make_run(collapse_law, draws=40)
+    run = hand_run(collapse_law, draws=40)
     alpha = 0.05
     ds = pr.allowable(
         run, "LDPE", "everted", solve_for, alpha=alpha, radius=R, thickness=T, **GIVEN[solve_for]
@@ -651,7 +568,7 @@ def test_load_law_per_draw_allowables_are_closed_form():
     # P_draw = alpha at Q L / (pi p R^3) = f exp(c Phi^-1(alpha)): the closed form, against
     # brentq on P_draw in the test above; here against the bisection of the mixture for
     # one draw (a one-draw run: the mixture is that draw)
-    run = make_run("load", chains=1, draws=1)
+    run = hand_run("load", chains=1, draws=1)
     f = draws_of(run, "collapse_factor", material="LDPE", construction="everted")[0]
     cs = draws_of(run, "collapse_scatter")[0]
     alpha = 0.01
@@ -680,7 +597,7 @@ def test_allowable_is_vectorised_over_condition_sets(runs):
 def test_no_pressure_is_enough_when_the_threshold_is_below_the_unwrinkled_deflection():
     # thresholds of 1 mm: a 0.12 N tip load on a 0.357 m LDPE tube deflects about 2.5 cm
     # even unwrinkled (Q L^3 / (3 pi E t R^3)), so P_draw > alpha at every pressure
-    run = make_run("displacement", threshold=(1e-3, 1e-3, 1e-3, 1e-3))
+    run = hand_run("displacement", threshold=(1e-3, 1e-3, 1e-3, 1e-3))
     ds = pr.allowable(
         run, "LDPE", "everted", "pressure", radius=R, thickness=T, **GIVEN["pressure"]
     )
@@ -693,7 +610,7 @@ def test_pressure_band_with_some_draws_unreachable():
     y0 = float(forward.tip_deflection(0.12, 0.357, 1e9, R, T, E))  # unwrinkled
     # log(d / y0) ~ log 1.3 +- 0.07 against 1.645 spread ~ 0.2: some 15 % of the draws
     # never get below alpha, while the mixture does (its limit is about 0.02)
-    run = make_run("displacement", threshold=(y0 * 1.3, 0.08, 0.05, 0.09), seed=3)
+    run = hand_run("displacement", threshold=(y0 * 1.3, 0.08, 0.05, 0.09), seed=3)
     ds = pr.allowable(
         run, "LDPE", "everted", "pressure", alpha=0.05, radius=R, thickness=T, **GIVEN["pressure"]
     )
@@ -773,7 +690,7 @@ def test_allowable_flags_an_extrapolated_solution(runs):
 def run_files(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs")
     return {
-        law: str(fit.save_run(make_run(law), out / f"run_{law}.nc"))
+        law: str(fit.save_run(hand_run(law), out / f"run_{law}.nc"))
         for law in ("load", "displacement")
     }
 
@@ -903,7 +820,7 @@ def test_cli_allowable_json_matches_the_library(capsys, run_files, collapse_law)
 
 
 def test_cli_allowable_infinite_pressure_is_null_with_a_note(capsys, tmp_path):
-    path = fit.save_run(make_run("displacement", threshold=(1e-3,) * 4), tmp_path / "r.nc")
+    path = fit.save_run(hand_run("displacement", threshold=(1e-3,) * 4), tmp_path / "r.nc")
     argv = [
         "allowable",
         str(path),
@@ -989,7 +906,7 @@ def test_cli_predict_missing_run_file(capsys, tmp_path):
 
 @pytest.mark.slow
 def test_1e5_conditions_by_4000_draws_in_bounded_memory():
-    run = make_run("load", chains=4, draws=1000)
+    run = hand_run("load", chains=4, draws=1000)
     n = 100_000
     rng = np.random.default_rng(0)
     cols = table(
@@ -1043,7 +960,7 @@ def test_on_a_real_short_fit(tmp_path):
 
 
 def test_cli_predict_reports_the_groups_own_law(capsys, tmp_path):
-    path = fit.save_run(make_run("displacement"), tmp_path / "r.nc")
+    path = fit.save_run(hand_run("displacement"), tmp_path / "r.nc")
     tube = [a if a != "everted" else "straight" for a in TUBE]
     argv = ["predict", str(path), *tube, "--load", "0.1N", "--length", "0.3m"]
     doc, _ = cli_json(capsys, [*argv, "--pressure", "10kPa", "--json"])

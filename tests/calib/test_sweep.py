@@ -10,7 +10,6 @@ import signal
 import subprocess
 import sys
 import time
-from datetime import UTC, datetime
 
 import numpy as np
 import pytest
@@ -19,60 +18,20 @@ import zarr
 from evertcal.calib import fit, predict
 from evertcal.calib import sweep as sw
 
+from evertcal.testing import hand_run
+
 G = 9.80665  # standard gravity, m/s^2 (a mass given as a load is its weight)
 MATERIALS = ["ldpe", "nylon"]
+
+
+def make_run(collapse_law="load", n_chain=2, n_draw=60, seed=1):
+    """The shared hand-made run, without calibration data, under lower-case labels."""
+    return hand_run(
+        collapse_law, chains=n_chain, draws=n_draw, seed=seed, materials=MATERIALS, data=False
+    )
+
+
 CONSTRUCTIONS = ["everted", "straight"]
-
-
-def make_run(collapse_law="load", n_chain=2, n_draw=60, seed=1) -> xr.DataTree:
-    """A hand-made run: known draws in the layout fit.calibrate writes (posterior + attrs)."""
-    rng = np.random.default_rng(seed)
-    sh = (n_chain, n_draw)
-    dims = ("chain", "draw")
-
-    def lognormal(median, sd, extra=()):
-        return rng.lognormal(np.log(median), sd, size=sh + extra)
-
-    post = xr.Dataset(
-        {
-            "modulus": ((*dims, "material"), lognormal(np.array([2.0e8, 1.2e8]), 0.05, (2,))),
-            "specimen_modulus_scatter": (dims, lognormal(0.05, 0.2)),
-            "collapse_factor": (
-                (*dims, "material", "construction"),
-                lognormal(np.array([[0.9, 1.1], [0.8, 1.05]]), 0.05, (2, 2)),
-            ),
-            "collapse_scatter": (dims, lognormal(0.06, 0.2)),
-            "displacement_threshold": (
-                (*dims, "material", "construction"),
-                lognormal(0.04, 0.1, (2, 2)),
-            ),
-            "threshold_scatter": (dims, lognormal(0.1, 0.2)),
-        },
-        coords={
-            "chain": np.arange(n_chain),
-            "draw": np.arange(n_draw),
-            "material": MATERIALS,
-            "construction": CONSTRUCTIONS,
-        },
-    )
-    tree = xr.DataTree.from_dict({"posterior": post})
-    settings = {
-        "collapse_law": collapse_law,
-        "law": "comer",
-        "specimen_modulus": True,
-        "threshold_resolution": 0.05,
-    }
-    tree.attrs.update(
-        {
-            "schema": fit.SCHEMA,
-            "evertcal_version": "0.1.0",
-            "settings": json.dumps(settings),
-            "data_source": "hand-made test posterior",
-            "data_sha256": f"test-{collapse_law}-{seed}",
-            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-        }
-    )
-    return tree
 
 
 # Collapse load pi p R^3 / L at L = 0.3 m, p = 10.34 kPa, R = 12.7 mm: 0.221 N. Loads run past
@@ -674,20 +633,3 @@ def test_cli_sweep_interrupted(tmp_path, client, monkeypatch, capsys):
     out = tmp_path / "o.zarr"
     assert cli.main(["sweep", str(run_path), "--grid", str(grid_path), "--out", str(out)]) == 130
     assert "rerun the same command to resume" in capsys.readouterr().err
-
-
-def test_benchmark_inputs():
-    from evertcal.calib import bench_sweep as bs
-
-    grid = bs.grid_of_size(25_000)
-    assert grid.shape == (bs.N_LOADS, 25_000 // bs.N_LOADS)
-    load, length = grid.conditions["load"].values, grid.conditions["length"].values
-    # collapse load pi p R^3 / L (Comer and Levy; the seed's Q_max): 0.13-0.32 N, so part of
-    # the grid is before the hinge at every length and part is past it at the shorter ones
-    q_max = np.pi * 10340.0 * 0.0127**3 / length
-    assert load.min() < q_max.min() and q_max.min() < load.max() < q_max.max()
-    params = predict.posterior_parameters(bs.synthetic_run(), "ldpe", "everted")
-    assert params["modulus"].size == 4000
-    with pytest.raises(SystemExit) as err:
-        bs.main(["--large", "-1"])
-    assert err.value.code == 2

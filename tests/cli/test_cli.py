@@ -144,7 +144,7 @@ def test_bench_forward_json_rows(tmp_path, capsys):
 
 
 def test_bench_inference_writes_json_and_prints_the_table(monkeypatch, tmp_path, capsys):
-    from evertcal.calib import bench_inference
+    from evertcal.bench import inference as bench_inference
 
     calls = []
     result = {"methods": [{"method": "laplace", "wall_s": 1.5}]}

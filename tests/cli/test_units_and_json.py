@@ -136,13 +136,14 @@ def test_no_command_writes_json_other_than_through_the_one_writer():
         "calib/contact.py",  # result attributes
         "calib/predict.py",  # result attributes (draws per group)
         "calib/sweep.py",  # the grid's canonical hash text and store attributes
-        "calib/bench_sweep.py",  # store attributes
-        "calib/_bench_ops.py",  # a child process's line to its parent
+        "bench/sweep.py",  # store attributes
+        "bench/ops.py",  # a child process's line to its parent
         "datasets/synthetic.py",  # the truth file, already allow_nan=False
+        "src/evertcal/testing.py",  # run attributes of the hand-made runs
         "src/evertcal/jsonout.py",
     }
     found = set()
-    for folder in ("src", "calib", "datasets", "reports", "forward"):
+    for folder in ("src", "cli", "bench", "calib", "datasets", "reports", "forward"):
         for path in (root / folder).rglob("*.py"):
             if "json.dumps(" in path.read_text() or "json.dump(" in path.read_text():
                 found.add(path.relative_to(root).as_posix())

@@ -71,8 +71,9 @@ def _argv(args) -> list[str]:
 def _cmd_report(args) -> int:
     from evertcal.calib import fit
     from evertcal.datasets import load
-    from evertcal.reports import bench_forward
     from evertcal.reports.calibration_report import write_report
+
+    from ..bench import forward as bench_forward
 
     if not 0.0 < args.alpha < 1.0:
         raise ValueError(f"--alpha must lie in (0, 1), got {args.alpha!r}")

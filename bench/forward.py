@@ -8,7 +8,7 @@ in the same process (machine drift cancels):
 * ``load_from_tip_deflection`` against ``tip_deflection`` over 1e6 configurations.
 
 Errors are relative to a 60-digit mpmath reference at a fixed sample of xi_L
-(``reports/data/forward_reference.json``, made by ``tools/make_reference.py``).
+(``bench/data/forward_reference.json``, made by ``tools/make_reference.py``).
 """
 
 from __future__ import annotations
@@ -19,24 +19,15 @@ import time
 from importlib import resources
 
 import numpy as np
-from evertcal.forward import solvers, universal
 
-from evertcal import forward
+from .. import forward
+from ..forward import solvers, universal
+from ..reports.seed_maxima import seed_conditions, seed_maxima
 
-__all__ = ["SEED", "TARGETS", "run", "seed_maxima", "stability_checks"]
+__all__ = ["SEED", "TARGETS", "run", "stability_checks"]
 
-# The seed's conditions (Methods, "Parameter Variation"; Results) in SI units.
-SEED = {
-    "radius": 0.0127,  # "2.54 cm diameter"
-    "thickness": 50.8e-6,  # "2mil (0.05mm)" LDPE
-    "pressure": 10.34e3,  # "10.34 kPa"
-    "length": 0.357,  # figure captions; the load-sweep text says 0.368 m
-    "length_load_sweep_text": 0.368,
-    "load": 0.155,  # "0.155 N"
-    "modulus": 227e6,  # LDPE tensile modulus
-}
-# Reported "theoretical maximum displacement", m (Results, load/length/pressure sections).
-SEED_MAXIMA = {"load_sweep": 0.088, "length_sweep": 0.119, "pressure_sweep": 0.0747}
+# The seed's conditions, from evertcal.datasets (the seed table), in SI units.
+SEED = seed_conditions()
 
 TARGETS = {
     "fast_vs_ode_speedup_min": 1e4,
@@ -46,7 +37,7 @@ TARGETS = {
 
 
 def _reference():
-    text = resources.files("evertcal.reports").joinpath("data/forward_reference.json").read_text()
+    text = resources.files("evertcal.bench").joinpath("data/forward_reference.json").read_text()
     rows = json.loads(text)["rows"]
     xi = np.array([r["xi"] for r in rows])
     ref = {
@@ -166,30 +157,6 @@ def ratios(quick: bool = False) -> dict:
         "inverse_max_rel_roundtrip": float(np.max(np.abs(roundtrip / Q - 1.0))),
         "numba": universal._numba is not None,
     }
-
-
-def seed_maxima() -> list[dict]:
-    """The seed's "theoretical maximum displacement" against both printed laws."""
-    s = SEED
-    qmax_l = s["pressure"] * s["radius"] ** 3 * np.pi / s["load"]
-    pmin = forward.collapse_pressure(s["load"], s["length"], s["radius"])
-    cases = [
-        ("load_sweep", "Q_max, L = 0.357 m", s["length"], s["pressure"]),
-        ("load_sweep", "Q_max, L = 0.368 m (text)", s["length_load_sweep_text"], s["pressure"]),
-        ("length_sweep", "L_max", float(qmax_l), s["pressure"]),
-        ("pressure_sweep", "p_min", s["length"], float(pmin)),
-    ]
-    rows = []
-    for scene, where, length, pressure in cases:
-        row = {"scene": scene, "at": where, "seed_m": SEED_MAXIMA[scene]}
-        for law in forward.universal.LAWS:
-            y = float(
-                forward.max_tip_deflection(length, pressure, s["thickness"], s["modulus"], law=law)
-            )
-            row[law] = y
-            row[f"{law}_rel_diff"] = y / SEED_MAXIMA[scene] - 1.0
-        rows.append(row)
-    return rows
 
 
 def stability_checks() -> list[dict]:

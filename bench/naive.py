@@ -2,7 +2,7 @@
 
 This is what a first attempt at putting the forward model into PyMC looks
 like, and what :mod:`evertcal.calib.ops` is measured against
-(:mod:`evertcal.calib.bench`):
+(:mod:`evertcal.bench.calibrate`):
 
 - :class:`NaiveUniversalOp` is a black-box Op whose ``perform`` calls the
   reference solver :func:`evertcal.forward.solvers.universal` with
@@ -48,9 +48,9 @@ import numpy as np
 from pytensor.compile.mode import Mode
 from pytensor.gradient import DisconnectedType, disconnected_type, grad_not_implemented
 
+from ..calib.ops import QUANTITIES, _UniversalBase
 from ..forward import solvers
 from ..forward._validate import check_law
-from .ops import QUANTITIES, _UniversalBase
 
 __all__ = [
     "NAIVE_MODE",

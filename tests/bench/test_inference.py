@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from evertcal.calib import bench_inference as bi
+from evertcal.bench import inference as bi
 
 
 def _phi(z):

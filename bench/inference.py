@@ -69,8 +69,8 @@ import traceback
 import numpy as np
 from scipy.special import ndtr
 
-from . import approx, fit
-from .model import Settings
+from ..calib import approx, fit
+from ..calib.model import Settings
 
 __all__ = [
     "ACCEPT",
@@ -331,7 +331,7 @@ def _warm_up(ds) -> float:
     """
     import pymc as pm
 
-    from .model import build_model, prepare
+    from ..calib.model import build_model, prepare
 
     t0 = time.perf_counter()
     model = build_model(prepare(ds), Settings("load"))
@@ -429,7 +429,7 @@ def run(quick: bool = False, progress=None, size: str | None = None) -> dict:
         values, diagnostics), ``recommendation`` and ``machine`` (load averages at the
         start and the end).
     """
-    from evertcal.datasets import load_default
+    from ..datasets import load_default
 
     size = size or ("quick" if quick else "full")
     if size not in SIZES:

@@ -1,18 +1,8 @@
 """Measurements of the Op layer inside PyMC: compile time, logp+grad time, sampling time.
 
-Not a test. ``measure()`` returns a dict; ``python -m evertcal.calib._bench_ops``
-prints it as JSON. The benchmark command can reuse :func:`measure`, and the
-tests reuse :func:`synthetic_tip_data` and :func:`tip_model`.
-
-The model is the 3-parameter tip-deflection model at the seed's load-sweep
-conditions (LDPE: R = 12.7 mm, t = 50.8 um, p = 10.34 kPa, L = 0.357 m,
-E = 227 MPa), loads up to 0.95 Q_max, 2 mm Gaussian noise:
-
-    y = Q L^3 / (3 pi E t R^3) * h(xi_L / k) + noise,    xi_L = Q L / (p R^3),
-
-with ``k`` a collapse-factor-like scale (truth 1). Every load held, so
-k > max(xi_L) / pi is known: ``k`` is given a normal prior truncated there,
-which keeps the sampler out of the region beyond collapse where h = inf.
+``measure()`` returns a dict; ``evertcal bench ops`` writes it as JSON. The model is
+the 3-parameter tip-deflection model of :func:`evertcal.testing.tip_model` on
+:func:`evertcal.testing.synthetic_tip_data` (the seed's LDPE load sweep).
 
 "Cold" compile times run in a fresh process with an empty PyTensor compile
 directory (``PYTENSOR_FLAGS=base_compiledir=<new dir>``), "warm" ones in a
@@ -31,70 +21,9 @@ import time
 
 import numpy as np
 
-__all__ = ["SEED_CONDITIONS", "measure", "synthetic_tip_data", "tip_model"]
+from ..testing import synthetic_tip_data, tip_model
 
-SEED_CONDITIONS = {
-    "radius": 0.0127,  # m
-    "thickness": 50.8e-6,  # m
-    "pressure": 10340.0,  # Pa
-    "length": 0.357,  # m
-    "modulus": 227e6,  # Pa (LDPE, mean tensile)
-}
-
-
-def synthetic_tip_data(
-    n: int = 100,
-    *,
-    max_fraction: float = 0.95,
-    noise: float = 2e-3,
-    collapse_factor: float = 1.0,
-    law: str = "comer",
-    seed: int = 0,
-) -> dict:
-    """Tip deflections at the seed's conditions, loads uniform up to ``max_fraction`` Q_max.
-
-    Returns a dict of float64 arrays / floats in SI units: ``load``,
-    ``tip_deflection`` and the conditions of :data:`SEED_CONDITIONS`, plus
-    the truth (``modulus``, ``collapse_factor``, ``noise``).
-    """
-    from .. import forward
-
-    c = SEED_CONDITIONS
-    rng = np.random.default_rng(seed)
-    q_max = np.pi * c["pressure"] * c["radius"] ** 3 / c["length"]
-    load = np.sort(rng.uniform(0.02, max_fraction, n)) * q_max
-    xi = load * c["length"] / (c["pressure"] * c["radius"] ** 3)
-    base = load * c["length"] ** 3 / (3 * np.pi * c["modulus"] * c["thickness"] * c["radius"] ** 3)
-    y = base * forward.deflection_factor(xi / collapse_factor, law) + rng.normal(0.0, noise, n)
-    return {
-        **c,
-        "load": load,
-        "tip_deflection": y,
-        "collapse_factor": collapse_factor,
-        "noise": noise,
-        "law": law,
-    }
-
-
-def tip_model(data: dict, law: str = "comer"):
-    """The 3-parameter PyMC model (modulus, sigma, collapse_factor) of ``data``."""
-    import pymc as pm
-
-    from .ops import deflection_factor
-
-    load = np.asarray(data["load"], dtype=np.float64)
-    r, t, p, length = data["radius"], data["thickness"], data["pressure"], data["length"]
-    xi = load * length / (p * r**3)
-    base = load * length**3 / (3 * np.pi * t * r**3)  # y * E / h
-    k_min = float(xi.max() / np.pi)  # every load held: k > max(xi) / pi
-    with pm.Model() as model:
-        modulus = pm.LogNormal("modulus", mu=np.log(200e6), sigma=0.5)
-        sigma = pm.Exponential("sigma", scale=0.005)
-        k = pm.TruncatedNormal("collapse_factor", mu=1.0, sigma=0.15, lower=k_min)
-        mu = base / modulus * deflection_factor(xi / k, law)
-        pm.Normal("tip_deflection", mu=mu, sigma=sigma, observed=data["tip_deflection"])
-    return model
-
+__all__ = ["measure"]
 
 # --------------------------------------------------------------------------- measurement
 
@@ -210,7 +139,7 @@ def _child(task: str, n: int, draws: int, tune: int, chains: int, seed: int) -> 
     t0 = time.perf_counter()
     import pymc  # noqa: F401
 
-    from . import ops  # noqa: F401
+    from ..calib import ops  # noqa: F401
 
     import_s = time.perf_counter() - t0
     data = synthetic_tip_data(n, seed=seed)
@@ -225,7 +154,7 @@ def _run_child(compiledir: str, task: str, **kw) -> dict:
     flags = [f for f in env.get("PYTENSOR_FLAGS", "").split(",") if f]
     env["PYTENSOR_FLAGS"] = ",".join([*flags, f"base_compiledir={compiledir}"])
     code = (
-        "import json; from evertcal.calib._bench_ops import _child; "
+        "import json; from evertcal.bench.ops import _child; "
         f"print('@@' + json.dumps(_child({task!r}, **{kw!r})))"
     )
     res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
@@ -267,7 +196,3 @@ def measure(
             warm = _run_child(d, task, **kw)
         out[task] = {"cold": cold, "warm": warm}
     return out
-
-
-if __name__ == "__main__":
-    print(json.dumps(measure(), indent=2))

@@ -9,7 +9,9 @@ import numpy as np
 import pytensor
 import pytensor.tensor as pt
 import pytest
-from evertcal.calib import bench, naive, ops
+from evertcal.bench import calibrate as bench
+from evertcal.bench import naive
+from evertcal.calib import ops
 
 from evertcal import cli
 

@@ -18,7 +18,7 @@ scenes, both materials, both constructions) under the ``load`` collapse law:
     reference.
 ``naive``
     The same model with the universal functions replaced by the naive Ops of
-    :mod:`evertcal.calib.naive` (scipy quadrature per element, central finite
+    :mod:`evertcal.bench.naive` (scipy quadrature per element, central finite
     differences for the gradient), compiled with the C linker and sampled by
     PyMC's NUTS: one chain of ``NAIVE_DRAWS`` draws. Every gradient costs about
     0.2 s, so it cannot tune itself: tuning PyMC's NUTS takes hundreds of
@@ -79,8 +79,8 @@ import warnings
 
 import numpy as np
 
-from .fit import NUTPIE_OPTIONS
-from .model import Settings, build_model, prepare
+from ..calib.fit import NUTPIE_OPTIONS
+from ..calib.model import Settings, build_model, prepare
 
 __all__ = [
     "ESS_PARAMETERS",
@@ -187,7 +187,7 @@ def _quiet():
 
 
 def _data(subset):
-    from evertcal.datasets import load_default
+    from ..datasets import load_default
 
     ds = load_default()
     if subset:

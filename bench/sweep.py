@@ -1,6 +1,6 @@
 """Benchmark of design sweeps on a local dask cluster: scaling, memory, a large sweep.
 
-Run with ``python -m evertcal.calib.bench_sweep [--quick]``. It measures, in one run,
+Run with ``evertcal bench sweep [--quick] [--large N]``. It measures, in one run,
 
 - throughput (evaluations per second: draws x conditions over the wall time of the
   sweep, store creation included, cluster start-up not) on 1 and on 2 local worker
@@ -19,13 +19,10 @@ other processes share the cores. Results go to ``OUT/bench_sweep.json``.
 
 from __future__ import annotations
 
-import argparse
 import json
-import math
 import os
 import resource
 import shutil
-import sys
 import tempfile
 from datetime import UTC, datetime
 from pathlib import Path
@@ -33,11 +30,9 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from evertcal.jsonout import write as write_json
+from ..calib import sweep as sw
 
-from . import sweep as sw
-
-__all__ = ["grid_of_size", "main", "run", "synthetic_run"]
+__all__ = ["grid_of_size", "run", "synthetic_run"]
 
 N_LOADS = 100  # the grid is N_LOADS loads x (size / N_LOADS) lengths
 
@@ -210,49 +205,3 @@ def run(quick: bool = False, large: float | None = 1e9, progress=print) -> dict:
         shutil.rmtree(tmp, ignore_errors=True)
     out["load_end"] = _load()
     return out
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Command line: ``python -m evertcal.calib.bench_sweep [--quick] [--large N] [--out DIR]``."""
-    parser = argparse.ArgumentParser(prog="python -m evertcal.calib.bench_sweep")
-    parser.add_argument("--quick", action="store_true", help="small sizes, one to two minutes")
-    parser.add_argument(
-        "--large",
-        type=float,
-        default=None,
-        help="evaluations of the large sweep (default 1e9, or 0 with --quick); 0 skips it",
-    )
-    parser.add_argument("--out", default="out/bench", help="directory of bench_sweep.json")
-    args = parser.parse_args(argv)
-    large = args.large if args.large is not None else (0 if args.quick else 1e9)
-    if large < 0 or not math.isfinite(large):
-        parser.error(f"--large must be >= 0 evaluations, got {large!r}")
-    results = run(
-        quick=args.quick,
-        large=large or None,
-        progress=lambda m: print(m, file=sys.stderr, flush=True),
-    )
-    path = Path(args.out)
-    path.mkdir(parents=True, exist_ok=True)
-    target = path / "bench_sweep.json"
-    write_json(results, target)
-    scaling = results["scaling"]
-    print(f"throughput, 1 worker   {scaling['one']['evaluations_per_second']:.3g} evaluations/s")
-    print(f"throughput, 2 workers  {scaling['two']['evaluations_per_second']:.3g} evaluations/s")
-    print(f"ratio                  {scaling['ratio']:.2f}x")
-    for r in results["memory"]:
-        rss = r["worker_peak_rss_mib"]
-        print(f"peak worker RSS        {r['conditions']:>9} conditions: {rss} MiB")
-    if "large" in results:
-        r = results["large"]
-        print(
-            f"large sweep            {r['evaluations']:.3g} evaluations in {r['seconds']:.0f} s "
-            f"({r['evaluations_per_second']:.3g}/s)"
-        )
-    print(f"load average           start {results['load_start']}, end {results['load_end']}")
-    print(f"results: {target}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
