@@ -4,11 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from evertcal.jsonout import write as write_json
-
+from ..jsonout import write as write_json
 from .html import page, table
 
-__all__ = ["forward_section", "plot_error_curve", "plot_error_vs_time", "write"]
+__all__ = ["forward_section", "plot_error_curve", "plot_error_vs_time", "read", "write"]
 
 
 def _mpl():
@@ -159,6 +158,26 @@ def forward_section(results: dict, img_prefix: str = "") -> list[tuple[str, str]
         ("The seed's theoretical maximum displacement", seed),
         ("Numerical stability on stiff and extreme cases", stab),
     ]
+
+
+def read(path) -> dict:
+    """The forward benchmark results saved by :func:`write` (``bench_forward.json``).
+
+    Raises
+    ------
+    ValueError
+        If the file cannot be read, is not JSON, or is not a forward benchmark's results.
+    """
+    import json
+
+    path = Path(path)
+    try:
+        results = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"--bench {path}: not a readable benchmark JSON ({err})") from None
+    if not isinstance(results, dict) or "accuracy" not in results:
+        raise ValueError(f"--bench {path}: not a forward benchmark (no 'accuracy' entry)")
+    return results
 
 
 def write(results: dict, out: Path) -> Path:

@@ -555,7 +555,7 @@ def test_cli_sweep_errors(tmp_path, capsys):
 
 
 def test_progress_bar_lines():
-    from evertcal.commands.sweep import ProgressBar
+    from evertcal.cli.sweep import ProgressBar
 
     stream = io.StringIO()
     bar = ProgressBar(stream, width=10)

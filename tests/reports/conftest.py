@@ -33,8 +33,11 @@ def bundled_report(bundled_runs, tmp_path_factory):
     from evertcal.cli import main
 
     out = tmp_path_factory.mktemp("bundled_report")
+    bench = tmp_path_factory.mktemp("bench")
+    assert main(["bench", "forward", "--quick", "--json", "--out", str(bench)]) == 0
     args = ["report", str(bundled_runs["load"]), str(bundled_runs["displacement"])]
     args += ["--data", str(default_path()), "--materials", str(default_materials_path())]
+    args += ["--bench", str(bench / "bench_forward.json")]
     assert main([*args, "--out", str(out), "--quiet"]) == 0
     return out
 

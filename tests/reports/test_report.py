@@ -10,12 +10,11 @@ import re
 import numpy as np
 import pandas as pd
 import pytest
+from evertcal.cli import main
 from evertcal.datasets import default_materials_path, default_path, load, load_default
 from evertcal.reports.calibration_report import SCENE_TITLES, SECTION_TITLES, seed_validation_rows
 from evertcal.reports.html import Figures, page, slug, table
 from evertcal.reports.rounding import format_pm
-
-from evertcal.cli import main
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -193,13 +192,13 @@ def test_one_scene_report_has_no_other_scene_and_no_empty_section(
 ):
     out = tmp_path / "rep"
     args = ["report", str(one_scene_run), "--data", str(one_scene_csv)]
-    args += ["--materials", str(default_materials_path()), "--out", str(out), "--no-bench"]
+    args += ["--materials", str(default_materials_path()), "--out", str(out)]
     assert main([*args, "--embed", "--quiet"]) == 0
     text = (out / "index.html").read_text(encoding="utf-8")
     heads = _h2(text)
     assert [h for h in heads if h in SCENE_TITLES.values()] == ["Load sweep"]
     assert SECTION_TITLES["comparison"] not in heads  # one run: nothing to compare
-    assert SECTION_TITLES["numerics"] not in heads  # --no-bench
+    assert SECTION_TITLES["numerics"] not in heads  # no --bench: nothing timed here
     for head, body in _sections(text).items():
         assert re.search(r"<(table|figure|p)\b", body), head
     srcs = _images(text)

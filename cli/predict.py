@@ -14,14 +14,16 @@ import json
 import math
 import sys
 
-from evertcal.cli import _add_beam_args, _quantity
-from evertcal.jsonout import dumps
+from ..jsonout import dumps
+from .args import Choices, add_beam_args, add_choice, add_group_args, add_json, add_max_draws
 
 __all__ = ["register"]
 
 # display unit per SI unit: (factor, label)
 _SHOW = {"load": (1.0, "N"), "length": (1e3, "mm"), "pressure": (1e-3, "kPa")}
 _SHOW.update(radius=(1e3, "mm"), thickness=(1e3, "mm"), tip_deflection=(1e3, "mm"))
+# the conditions of a prediction (evertcal.calib.predict.CONDITIONS, without importing it)
+CONDITIONS = ("load", "length", "pressure", "radius", "thickness")
 _SI = {"load": "N", "length": "m", "pressure": "Pa", "radius": "m", "thickness": "m"}
 
 
@@ -30,48 +32,34 @@ def register(sub) -> None:
     p = sub.add_parser(
         "predict", help="collapse probability and tip deflection with 90 %% intervals, from a run"
     )
-    _group_args(p)
-    _add_beam_args(p, modulus=False)
+    add_group_args(p)
+    add_beam_args(p, CONDITIONS)
     _common_args(p)
     p.set_defaults(func=_cmd_predict)
 
     p = sub.add_parser(
         "allowable", help="the load, length or pressure at which P(collapse) = alpha, from a run"
     )
-    _group_args(p)
-    p.add_argument(
+    add_group_args(p)
+    add_choice(
+        p,
         "--solve-for",
-        choices=("load", "length", "pressure"),
+        choices=Choices(".calib.predict", "SOLVE_FOR"),
+        metavar="QUANTITY",
         required=True,
         help="largest load, largest length or smallest pressure",
     )
     p.add_argument(
         "--alpha", type=float, default=0.05, help="accepted P(collapse), in (0, 1); default 0.05"
     )
-    p.add_argument("--load", type=_quantity("force", "--load"), help="e.g. 0.155N or 15.8g")
-    p.add_argument("--length", type=_quantity("length", "--length"), help="e.g. 0.357m")
-    p.add_argument(
-        "--pressure", type=_quantity("pressure", "--pressure"), help="gauge, e.g. 10.34kPa"
-    )
-    p.add_argument(
-        "--radius", type=_quantity("length", "--radius"), required=True, help="e.g. 12.7mm"
-    )
-    p.add_argument(
-        "--thickness", type=_quantity("length", "--thickness"), required=True, help="e.g. 0.0508mm"
-    )
+    add_beam_args(p, CONDITIONS, required={"radius", "thickness"})
     _common_args(p)
     p.set_defaults(func=_cmd_allowable)
 
 
-def _group_args(p) -> None:
-    p.add_argument("run", help="run file (netCDF) written by evertcal calibrate")
-    p.add_argument("--material", required=True, help="a material of the run, e.g. LDPE")
-    p.add_argument("--construction", required=True, help="a construction of the run, e.g. everted")
-
-
 def _common_args(p) -> None:
-    p.add_argument("--max-draws", type=int, help="use at most this many posterior draws")
-    p.add_argument("--json", action="store_true", help="print JSON in SI units")
+    add_max_draws(p, help="use at most this many posterior draws")
+    add_json(p)
 
 
 def _number(v: float):
@@ -125,8 +113,8 @@ def _extrapolation_warnings(row) -> list[str]:
 
 
 def _cmd_predict(args) -> int:
-    from evertcal.calib import fit
-    from evertcal.calib import predict as pr
+    from ..calib import fit
+    from ..calib import predict as pr
 
     given = {k: getattr(args, k) for k in pr.CONDITIONS}
     tree = fit.load_run(args.run)
@@ -179,8 +167,8 @@ def _cmd_predict(args) -> int:
 
 
 def _cmd_allowable(args) -> int:
-    from evertcal.calib import fit
-    from evertcal.calib import predict as pr
+    from ..calib import fit
+    from ..calib import predict as pr
 
     q = args.solve_for
     given = {k: getattr(args, k) for k in pr.CONDITIONS if k != q and getattr(args, k) is not None}

@@ -11,26 +11,12 @@ See :mod:`evertcal.calib.sweep`.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 
+from .args import add_max_draws, add_seed, positive_int
+
 __all__ = ["register"]
-
-
-def _positive_int(name: str):
-    def convert(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name} must be an integer >= 1, got {text!r}"
-            ) from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be an integer >= 1, got {text!r}")
-        return value
-
-    return convert
 
 
 def register(sub) -> None:
@@ -55,24 +41,23 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--workers",
-        type=_positive_int("--workers"),
+        type=positive_int("--workers"),
         default=None,
         help="local cluster only: single-threaded workers (default: one per CPU)",
     )
     p.add_argument(
         "--chunk",
-        type=_positive_int("--chunk"),
+        type=positive_int("--chunk"),
         default=None,
         help="conditions per task and Zarr chunk (default: a resumed store's, else about "
         "8.4e6 evaluations per task and at least 16 tasks)",
     )
-    p.add_argument(
-        "--max-draws",
-        type=_positive_int("--max-draws"),
-        default=None,
+    add_max_draws(
+        p,
+        type=positive_int("--max-draws"),
         help="use a seeded random subset of this many posterior draws (default: all)",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the --max-draws subset")
+    add_seed(p, help="seed of the --max-draws subset")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_sweep)
 
@@ -117,8 +102,8 @@ def _duration(seconds: float) -> str:
 def _cmd_sweep(args) -> int:
     from pathlib import Path
 
-    from evertcal.calib import fit
-    from evertcal.calib import sweep as sw
+    from ..calib import fit
+    from ..calib import sweep as sw
 
     grid, text = sw.load_grid(args.grid)
     run = fit.load_run(args.run)

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import math
 
-from evertcal.jsonout import dumps
+from ..jsonout import dumps
+from .args import add_beam_args, add_json, add_max_draws, add_seed, quantity
 
 __all__ = ["register"]
 
@@ -20,8 +21,6 @@ DEG = 180.0 / math.pi
 
 def register(sub) -> None:
     """Add the ``contact`` subparser to the sub-parser action ``sub``."""
-    from evertcal.cli import _quantity
-
     p = sub.add_parser(
         "contact",
         help="force on an obstacle, buckling, tip pose and profile from a tip displacement",
@@ -31,30 +30,17 @@ def register(sub) -> None:
     p.add_argument("run", help="calibration run file (from evertcal calibrate)")
     p.add_argument(
         "--displacement",
-        type=_quantity("length", "--displacement"),
+        type=quantity("length", "--displacement"),
         required=True,
         help="tip displacement imposed by the obstacle, e.g. 21mm",
     )
-    p.add_argument(
-        "--length", type=_quantity("length", "--length"), required=True, help="e.g. 0.305m"
-    )
-    p.add_argument(
-        "--pressure",
-        type=_quantity("pressure", "--pressure"),
-        required=True,
-        help="gauge, e.g. 10.34kPa",
-    )
+    add_beam_args(p, ("length", "pressure"))
     p.add_argument("--material", required=True, help="a material of the run, e.g. LDPE")
     p.add_argument("--construction", required=True, help="a construction of the run, e.g. everted")
-    p.add_argument(
-        "--radius", type=_quantity("length", "--radius"), required=True, help="e.g. 12.7mm"
-    )
-    p.add_argument(
-        "--thickness", type=_quantity("length", "--thickness"), required=True, help="e.g. 0.0508mm"
-    )
+    add_beam_args(p, ("radius", "thickness"))
     p.add_argument(
         "--noise",
-        type=_quantity("length", "--noise"),
+        type=quantity("length", "--noise"),
         help="sd of the displacement measurement, e.g. 0.5mm (default: the run's marker noise)",
     )
     p.add_argument(
@@ -63,9 +49,9 @@ def register(sub) -> None:
         help="'new' (a new tube of the group, default), 'typical' (the group's median "
         "tube) or the name of a specimen of the run",
     )
-    p.add_argument("--max-draws", type=int, help="use at most this many posterior draws")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", action="store_true", help="print JSON in SI units")
+    add_max_draws(p, help="use at most this many posterior draws")
+    add_seed(p)
+    add_json(p)
     p.set_defaults(func=_cmd_contact)
 
 
@@ -162,8 +148,8 @@ def _print_human(doc: dict, ds) -> None:
 def _cmd_contact(args) -> int:
     import sys
 
-    from evertcal.calib import fit
-    from evertcal.calib.contact import contact
+    from ..calib import fit
+    from ..calib.contact import contact
 
     run = fit.load_run(args.run)
     ds = contact(

@@ -6,12 +6,12 @@ the data they were fitted to (checked by its SHA-256), and writes
 one section per scene in the data, the parameters against the seed, the LOO
 comparison of the collapse laws when two runs are given, collapse-probability
 maps and allowables, diagnostics, the validation against the seed's numbers,
-the forward model's numerics, and provenance.
+the forward model's numerics (from a saved ``evertcal bench forward``, with
+``--bench``), and provenance.
 """
 
 from __future__ import annotations
 
-import json
 import shlex
 import sys
 from pathlib import Path
@@ -34,13 +34,9 @@ def register(sub) -> None:
     p.add_argument("--out", required=True, help="report directory (index.html goes there)")
     p.add_argument(
         "--bench",
-        help="saved forward benchmark JSON (evertcal bench forward writes bench_forward.json); "
-        "without it the quick forward benchmark runs (about 10 s)",
-    )
-    p.add_argument(
-        "--no-bench",
-        action="store_true",
-        help="leave out the Numerics section (no forward benchmark)",
+        metavar="FILE",
+        help="forward benchmark results for the Numerics section (bench_forward.json, "
+        "written by evertcal bench forward --out DIR); without it the section is left out",
     )
     p.add_argument("--alpha", type=float, default=0.05, help="accepted P(collapse), default 0.05")
     p.add_argument("--embed", action="store_true", help="embed the figures in index.html")
@@ -49,7 +45,7 @@ def register(sub) -> None:
 
 
 def _names(trees, paths) -> list[str]:
-    from evertcal.calib import fit
+    from ..calib import fit
 
     laws = [fit.run_settings(t).collapse_law for t in trees]
     if len(set(laws)) == len(laws):
@@ -65,15 +61,14 @@ def _argv(args) -> list[str]:
         if value:
             out += [flag, value]
     out += ["--alpha", f"{args.alpha:g}"]
-    return out + [f for f, on in (("--no-bench", args.no_bench), ("--embed", args.embed)) if on]
+    return out + (["--embed"] if args.embed else [])
 
 
 def _cmd_report(args) -> int:
-    from evertcal.calib import fit
-    from evertcal.datasets import load
-    from evertcal.reports.calibration_report import write_report
-
-    from ..bench import forward as bench_forward
+    from ..calib import fit
+    from ..datasets import load
+    from ..reports import forward_report
+    from ..reports.calibration_report import write_report
 
     if not 0.0 < args.alpha < 1.0:
         raise ValueError(f"--alpha must lie in (0, 1), got {args.alpha!r}")
@@ -85,18 +80,8 @@ def _cmd_report(args) -> int:
         say(f"loading run {path}")
         trees.append(fit.load_run(path, data=ds))  # RunError (a ValueError) on a data mismatch
     runs = dict(zip(_names(trees, args.runs), trees, strict=True))
-    forward_results = None
-    if args.bench:
-        path = Path(args.bench)
-        try:
-            forward_results = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as err:
-            raise ValueError(f"--bench {path}: not a readable benchmark JSON ({err})") from None
-        if not isinstance(forward_results, dict) or "accuracy" not in forward_results:
-            raise ValueError(f"--bench {path}: not a forward benchmark (no 'accuracy' entry)")
-    elif not args.no_bench:
-        say("running the quick forward benchmark")
-        forward_results = bench_forward.run(quick=True, progress=lambda m: None)
+    # the report times nothing: the forward benchmark's results come from a file
+    forward_results = forward_report.read(args.bench) if args.bench else None
     index = write_report(
         Path(args.out),
         runs,
@@ -107,7 +92,7 @@ def _cmd_report(args) -> int:
         provenance={
             "command": "evertcal report " + shlex.join(_argv(args)),
             "materials": args.materials or "",
-            "forward benchmark": args.bench or ("not run" if args.no_bench else "quick, this run"),
+            "forward benchmark": args.bench or "not given (evertcal report --bench FILE)",
         },
         progress=say,
     )

@@ -1,0 +1,127 @@
+"""``evertcal demo``: the main job on the bundled defaults, ending in the validation report.
+
+Five stages: load the bundled data, calibrate under both collapse laws, compare
+them by PSIS-LOO, predict at the seed's conditions, and run the quick forward
+benchmark (saved as ``bench_forward.json`` in ``--out``) whose results the report
+shows in its Numerics section.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from ..jsonout import write as write_json
+from .calibrate import print_summary
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    """Add the ``demo`` subparser to ``sub``."""
+    p = sub.add_parser("demo", help="the main job on the bundled defaults, with its report")
+    p.add_argument("--out", default="out/report", help="report directory (default out/report)")
+    p.add_argument(
+        "--fast", action="store_true", help="two chains instead of four, for a quick look"
+    )
+    p.set_defaults(func=_cmd_demo)
+
+
+def _cmd_demo(args) -> int:
+    from ..bench import forward as bench_forward
+    from ..calib import fit
+    from ..calib.model import COLLAPSE_LAWS, Settings
+    from ..datasets import default_truth, load_default
+    from ..reports import forward_report
+    from ..reports.calibration_report import ALPHA, seed_predictions, write_report
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    n_stages = 5
+
+    def stage(i, text):
+        print(f"[{i}/{n_stages}] {text}", file=sys.stderr, flush=True)
+
+    def note(text):
+        print(f"      {text}", file=sys.stderr, flush=True)
+
+    stage(1, "loading and validating the bundled synthetic seed dataset")
+    ds = load_default()
+    scenes = ", ".join(sorted(set(ds["scene"].values.astype(str).tolist())))
+    note(f"{ds.sizes['obs']} rows; scenes: {scenes}")
+    # --fast: the quick-look choice of `evertcal bench inference`. The approximations
+    # (Laplace, ADVI) misjudge the collapse scatter and P(collapse) near the collapse load
+    # by 0.1-0.3; two nutpie chains with full warm-up were within 0.05 sd of the reference
+    # at about 60 % of the default run's time (300 warm-up steps left nutpie unadapted).
+    draws, tune, chains = (1000, 1000, 2) if args.fast else (1000, 1000, 4)
+    runs = {}
+    for law in COLLAPSE_LAWS:
+        stage(2, f"calibrating under the {law} collapse law ({chains} chains x {draws} draws)")
+        tree = fit.calibrate(
+            ds, Settings(collapse_law=law), draws=draws, tune=tune, chains=chains, progress=False
+        )
+        path = fit.save_run(tree, out / f"run_{law}.nc")
+        runs[law] = tree
+        note(f"run written to {path}")
+        for w in fit.diagnostic_warnings(fit.diagnostics(tree)):
+            note(f"WARNING ({law}): {w}")
+    stage(3, "comparing the collapse laws by PSIS-LOO")
+    comparison = fit.compare(runs)
+    second = comparison["ranking"][1]
+    diff, dse = comparison["elpd_diff"][second], comparison["dse"][second]
+    clear = abs(diff) > 2 * dse
+    note(
+        f"ranking: {comparison['ranking']} (elpd difference {diff:.2f} +- {dse:.2f}: "
+        + ("clear" if clear else "within 2 standard errors, not a clear preference")
+        + f"; max Pareto k {max(comparison['pareto_k_max'].values()):.2f})"
+    )
+    stage(4, f"collapse probabilities and allowables (alpha = {ALPHA:g}) at the seed's conditions")
+    predictions = seed_predictions(runs, ds, ALPHA)
+    _print_predictions(predictions)
+    stage(5, "forward benchmark and the report")
+    # the report times nothing: the benchmark's results go to a file, which it reads
+    bench_json = write_json(
+        bench_forward.run(quick=args.fast, progress=lambda m: None), out / "bench_forward.json"
+    )
+    note(f"forward benchmark results written to {bench_json}")
+    forward_results = forward_report.read(bench_json)
+    index = write_report(
+        out,
+        runs,
+        ds,
+        comparison,
+        forward_results,
+        truth=default_truth(),
+        predictions=predictions,
+        progress=lambda m: note(m),
+    )
+    best = comparison["ranking"][0]
+    rank = "preferred" if clear else "higher-ranked, not clearly better"
+    print(f"\nposterior under the {rank} ({best}) law:")
+    print_summary(
+        fit.summary(runs[best]),
+        fit.diagnostics(runs[best]),
+        json.loads(runs[best].attrs["excluded_rows"]),
+    )
+    print(f"\nreport written to {index.resolve()}")
+    return 0
+
+
+def _print_predictions(rows: list[dict]) -> None:
+    c = rows[0]["conditions"]
+    at = f"Q = {c['load']:.3g} N, L = {c['length']:.3g} m, p = {c['pressure'] / 1e3:.4g} kPa"
+    print(f"      at {at}:", file=sys.stderr)
+    print(
+        f"      {'law':13}{'group':17}{'P(collapse)':>12}{'allowable load':>16}"
+        f"{'allowable length':>18}",
+        file=sys.stderr,
+    )
+    for r in rows:
+        p = float(r["probability"][0])
+        ptxt = f"{p:.3g}" if p >= 1e-4 else "< 1e-4"
+        group = f"{r['material']}, {r['construction']}"
+        q_a, l_a = float(r["allowable_load"][0]), float(r["allowable_length"][0]) * 1e3
+        print(
+            f"      {r['run']:13}{group:17}{ptxt:>12}{q_a:14.4g} N{l_a:15.4g} mm", file=sys.stderr
+        )
