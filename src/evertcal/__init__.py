@@ -2,7 +2,9 @@
 
 Layers, each depending only on those before it: ``evertcal.forward`` (the
 physics, numpy + scipy only) <- ``evertcal.datasets`` <- ``evertcal.calib`` <-
-``evertcal.reports``, with the command line on top.
+``evertcal.reports``, with ``evertcal.bench`` (benchmarks) beside the library and
+``evertcal.cli`` (the command line) on top. ``evertcal.testing`` holds hand-made
+runs and analytic cases for tests.
 """
 
 from importlib.metadata import PackageNotFoundError, version
