@@ -99,7 +99,15 @@ def test_calibrate_and_compare_json(tmp_path, capsys):
         doc = json.loads(capsys.readouterr().out)
         assert set(doc) == {"parameters", "diagnostics", "excluded_rows", "output"}
         assert set(doc["diagnostics"]) == {"max_r_hat", "min_ess_bulk", "divergences"}
-        for name in ("modulus[LDPE]", "modulus_ratio[nylon]", "collapse_factor[LDPE,everted]"):
+        # under the displacement law the everted tubes collapse at a threshold alone
+        group = (
+            "collapse_factor[LDPE,everted]" if law == "load" else "collapse_factor[LDPE,straight]"
+        )
+        names = ["modulus[LDPE]", "modulus_ratio[nylon]", group]
+        if law == "displacement":
+            names.append("displacement_threshold[LDPE,everted]")
+            assert "collapse_factor[LDPE,everted]" not in doc["parameters"]
+        for name in names:
             assert set(doc["parameters"][name]) == {"mean", "sd", "q05", "q95", "unit"}
         assert doc["parameters"]["modulus[LDPE]"]["unit"] == "Pa"
         assert doc["output"] == str(out) and out.exists()
