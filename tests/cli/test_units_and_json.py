@@ -4,8 +4,8 @@ import json
 import math
 
 import pytest
-
 from evertcal.cli import main
+
 from evertcal.jsonout import dumps, strict
 from evertcal.units import parse
 
@@ -137,13 +137,14 @@ def test_no_command_writes_json_other_than_through_the_one_writer():
         "calib/prediction.py",  # result attributes (draws per group)
         "calib/sweep.py",  # store attributes
         "calib/sweep_grid.py",  # the grid's canonical hash text
-        "calib/bench_sweep.py",  # store attributes
-        "calib/_bench_ops.py",  # a child process's line to its parent
+        "bench/sweep.py",  # store attributes
+        "bench/ops.py",  # a child process's line to its parent
         "datasets/synthetic.py",  # the truth file, already allow_nan=False
+        "src/evertcal/testing.py",  # run attributes of the hand-made runs
         "src/evertcal/jsonout.py",
     }
     found = set()
-    for folder in ("src", "calib", "datasets", "reports", "forward"):
+    for folder in ("src", "cli", "bench", "calib", "datasets", "reports", "forward"):
         for path in (root / folder).rglob("*.py"):
             if "json.dumps(" in path.read_text() or "json.dump(" in path.read_text():
                 found.add(path.relative_to(root).as_posix())
