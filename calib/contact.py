@@ -52,6 +52,8 @@ import json
 
 import numpy as np
 import xarray as xr
+from scipy.special import betaincinv, ndtr, ndtri
+
 from evertcal.forward import (
     deflection_profile,
     load_from_tip_deflection,
@@ -60,7 +62,6 @@ from evertcal.forward import (
     tip_slope,
 )
 from evertcal.forward._validate import as_float, positive
-from scipy.special import betaincinv, ndtr, ndtri
 
 from .draws import STATS, new_tube, posterior_parameters, smoothmax1, specimen_factor
 from .draws import draw_index as _draw_index

@@ -121,9 +121,10 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
+from scipy import stats
+
 from evertcal.datasets.schema import STANDARD_GRAVITY
 from evertcal.forward import collapse_load, tip_deflection
-from scipy import stats
 
 from .draws import smoothmax1
 from .model import THRESHOLD_RESOLUTION, Settings

@@ -27,6 +27,7 @@ import warnings
 
 import numpy as np
 import xarray as xr
+
 from evertcal.forward import collapse_load
 
 from .errors import DataWarning

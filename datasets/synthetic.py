@@ -106,13 +106,14 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy import optimize, stats
+
 from evertcal.forward import (
     deflection_factor,
     deflection_profile,
     load_from_tip_deflection,
     tip_deflection,
 )
-from scipy import optimize, stats
 
 from . import seed as _seed
 from .schema import to_si

@@ -6,6 +6,7 @@ import pytest
 def _small_data(folder):
     """The bundled data's first LDPE everted load sweep, as a CSV in ``folder``."""
     import pandas as pd
+
     from evertcal.datasets import default_path
 
     frame = pd.read_csv(default_path())

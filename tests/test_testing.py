@@ -1,10 +1,10 @@
 """evertcal.testing: its analytic cases hold, and its runs load and predict like real ones."""
 
 import pytest
-from evertcal.calib import fit
-from evertcal.calib import predict as pr
 
 from evertcal import testing
+from evertcal.calib import fit
+from evertcal.calib import predict as pr
 
 
 @pytest.mark.parametrize("case", testing.CASES, ids=lambda c: c.name)

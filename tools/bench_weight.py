@@ -13,9 +13,9 @@ import sys
 import time
 
 import numpy as np
-from evertcal.forward import universal
 
 from evertcal import forward
+from evertcal.forward import universal
 
 TARGET_RATIO = 5.0
 

@@ -9,11 +9,11 @@ import numpy as np
 import pytensor
 import pytensor.tensor as pt
 import pytest
+
+from evertcal import cli
 from evertcal.bench import calibrate as bench
 from evertcal.bench import naive
 from evertcal.calib import ops
-
-from evertcal import cli
 
 LAWS = ("comer", "seed-eq8")
 QUANTITIES = ("h", "g")

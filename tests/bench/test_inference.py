@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+
 from evertcal.bench import inference as bi
 
 

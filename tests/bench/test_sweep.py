@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+
 from evertcal.bench import sweep as bs
 from evertcal.calib import predict
-
 from evertcal.cli import main
 
 

@@ -3,6 +3,7 @@
 import numpy as np
 import pandas as pd
 import pytest
+
 from evertcal.calib import adequacy, fit
 from evertcal.calib.model import Settings
 from evertcal.datasets import default_materials_path, default_path, default_truth, load

@@ -11,6 +11,7 @@ import arviz as az
 import numpy as np
 import pymc as pm
 import pytest
+
 from evertcal.calib import approx, fit
 from evertcal.calib.model import Settings, build_model, prepare
 from evertcal.datasets import load_default

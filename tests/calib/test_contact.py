@@ -12,14 +12,14 @@ import json
 import numpy as np
 import pytest
 import xarray as xr
-from evertcal.calib import contact as contact_module
-from evertcal.calib import fit
-from evertcal.calib.contact import contact, default_positions
-from evertcal.datasets import default_truth, load_default
 from scipy import stats
 
 from evertcal import forward
+from evertcal.calib import contact as contact_module
+from evertcal.calib import fit
+from evertcal.calib.contact import contact, default_positions
 from evertcal.cli import main
+from evertcal.datasets import default_truth, load_default
 from evertcal.testing import KNOWN_SPECIMEN, known_run
 
 # the seed's obstacle scene: L = 0.305 m, p = 10.34 kPa, LDPE tubes
@@ -494,7 +494,7 @@ def test_bundled_buckling_probabilities(real_run):
 def test_predictor_contact_is_the_function_to_the_last_bit(specimen, threshold):
     from evertcal.calib.predictor import Predictor
 
-    run = make_run(n=300, collapse_scatter=0.03, modulus_scatter=0.1, threshold=threshold)
+    run = known_run(n=300, collapse_scatter=0.03, modulus_scatter=0.1, threshold=threshold)
     fast = Predictor(run, seed=3)
     names = ("load", "buckled_probability", "profile", "tip_slope", "tip_x", "tip_y")
     names += ("tip_theta", "extrapolation")

@@ -8,11 +8,12 @@ import json
 import numpy as np
 import pytest
 import xarray as xr
+from scipy import stats
+
 from evertcal.calib import fit
 from evertcal.calib.comparison import compare_by_group
 from evertcal.calib.model import Settings
 from evertcal.datasets import default_truth, load_default
-from scipy import stats
 
 # A parameter is recovered when the truth lies within Z_TOL posterior standard deviations
 # of the posterior mean. Over the ~15 parameters checked, a 3.3-sd miss has probability

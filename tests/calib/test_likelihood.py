@@ -4,9 +4,10 @@ import numpy as np
 import pytensor
 import pytensor.tensor as pt
 import pytest
+from scipy import special, stats
+
 from evertcal.calib import likelihood as lk
 from evertcal.calib.priors import PRIORS
-from scipy import special, stats
 
 # Twins agree to rounding: a few ulp of the log-density, relative to its size.
 RTOL = 1e-12

@@ -3,6 +3,9 @@
 import numpy as np
 import pytensor
 import pytest
+from scipy import stats
+
+from evertcal import forward
 from evertcal.calib import likelihood as lk
 from evertcal.calib.model import (
     SMOOTH,
@@ -13,9 +16,6 @@ from evertcal.calib.model import (
     prepare,
 )
 from evertcal.datasets import load_default
-from scipy import stats
-
-from evertcal import forward
 
 
 @pytest.fixture(scope="module")

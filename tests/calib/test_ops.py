@@ -6,12 +6,12 @@ import numpy as np
 import pytensor
 import pytensor.tensor as pt
 import pytest
-from evertcal.calib import ops
 from pytensor.compile.mode import Mode
 from pytensor.gradient import NullTypeGradError, verify_grad
 from pytensor.link.numba.dispatch.basic import numba_funcify, numba_funcify_and_cache_key
 
 from evertcal import forward
+from evertcal.calib import ops
 from evertcal.testing import synthetic_tip_data, tip_model
 
 LAWS = ("comer", "seed-eq8")

@@ -14,12 +14,12 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
-from evertcal.calib import fit, kernels
-from evertcal.calib import predict as pr
-from evertcal.calib.model import Settings
 from scipy import optimize, stats
 
 from evertcal import forward
+from evertcal.calib import fit, kernels
+from evertcal.calib import predict as pr
+from evertcal.calib.model import Settings
 from evertcal.cli import main
 from evertcal.testing import hand_run
 

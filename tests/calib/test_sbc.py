@@ -12,14 +12,14 @@ import pandas as pd
 import pytensor
 import pytest
 import xarray as xr
+from scipy import stats
+
+from evertcal import cli, forward
 from evertcal.calib import likelihood as lk
 from evertcal.calib import sbc
 from evertcal.calib.model import SMOOTH, build_model, prepare
 from evertcal.calib.priors import PRIORS
 from evertcal.cli import sbc as sbc_cmd
-from scipy import stats
-
-from evertcal import cli, forward
 
 N_DATASETS = 40  # simulated datasets per law in the fast checks (a fraction of a second each)
 

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 import xarray as xr
 import zarr
+
 from evertcal.calib import fit, predict, sweep_store
 from evertcal.calib import sweep as sw
-
 from evertcal.testing import hand_run
 
 G = 9.80665  # standard gravity, m/s^2 (a mass given as a load is its weight)

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 import xarray as xr
+
 from evertcal.calib import fit
 from evertcal.calib import sweep as sw
-
 from evertcal.cli import main
 
 GRID = """material: LDPE

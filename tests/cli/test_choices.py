@@ -3,13 +3,13 @@
 import argparse
 
 import pytest
+
+from evertcal import bench, cli
 from evertcal.calib import fit, model
 from evertcal.calib import predict as pr
 from evertcal.cli import args as cli_args
 from evertcal.cli import predict as predict_cmd
 from evertcal.forward import _validate
-
-from evertcal import bench, cli
 
 
 def _subparsers(parser):

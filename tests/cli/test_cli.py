@@ -5,10 +5,10 @@ import math
 
 import numpy as np
 import pytest
-from evertcal.cli import main
-from evertcal.datasets import default_materials_path, default_path
 
 from evertcal import forward
+from evertcal.cli import main
+from evertcal.datasets import default_materials_path, default_path
 
 BEAM = [
     "--load",

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from evertcal.datasets import default_materials_path, default_path
 
 from evertcal.cli import main
+from evertcal.datasets import default_materials_path, default_path
 
 TUBE = [
     "--material",

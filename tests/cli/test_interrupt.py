@@ -13,8 +13,8 @@ import sys
 import time
 
 import pytest
-from evertcal.calib import fit
 
+from evertcal.calib import fit
 from evertcal.cli import main
 
 GOOD = b"a good run that must survive\n"
@@ -69,6 +69,7 @@ def test_a_sampler_that_swallows_the_interrupt_writes_nothing(
 
 def test_fewer_draws_than_asked_is_never_a_run(monkeypatch, short_data, hand_run):
     import pymc as pm
+
     from evertcal.datasets import load
 
     monkeypatch.setattr(pm, "sample", lambda **kw: hand_run(draws=3))

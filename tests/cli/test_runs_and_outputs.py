@@ -10,9 +10,9 @@ import stat
 
 import numpy as np
 import pytest
-from evertcal.calib import fit
 
 from evertcal import atomic
+from evertcal.calib import fit
 from evertcal.cli import main
 
 

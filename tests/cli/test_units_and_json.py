@@ -4,8 +4,8 @@ import json
 import math
 
 import pytest
-from evertcal.cli import main
 
+from evertcal.cli import main
 from evertcal.jsonout import dumps, strict
 from evertcal.units import parse
 

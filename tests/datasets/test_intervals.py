@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from evertcal.datasets import DataWarning, collapse_intervals, load
 
 HEADER = (

@@ -2,6 +2,7 @@
 
 import pandas as pd
 import pytest
+
 from evertcal.datasets import DataError, default_path, load
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import xarray as xr
+
 from evertcal.datasets import DataError, DataWarning, load, load_materials
 
 G0 = 9.80665

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 from evertcal.datasets import schema
 from evertcal.datasets.schema import QUANTITIES, si_factor, split_column, to_si
 

@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 import pytest
+
 from evertcal.datasets import reported, reported_value
 from evertcal.datasets.seed import COLUMNS, conditions, implied_collapse_factors
 

@@ -13,6 +13,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+
 from evertcal.datasets import (
     collapse_intervals,
     default_materials_path,

@@ -26,9 +26,10 @@ from __future__ import annotations
 import itertools
 from functools import cache
 
-import evertcal.forward.universal
 import mpmath as mp
 import pytest
+
+import evertcal.forward.universal
 
 LAWS = ("comer", "seed-eq8")
 

@@ -5,6 +5,7 @@ import math
 import mpmath as mp
 import numpy as np
 import pytest
+
 from evertcal.forward import (
     collapse_length,
     collapse_load,

@@ -10,6 +10,7 @@ import math
 import mpmath as mp
 import numpy as np
 import pytest
+
 from evertcal.forward import (
     collapse_load,
     curvature_factor,

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from evertcal.forward import (
     deflection_profile,
     load_from_tip_deflection,

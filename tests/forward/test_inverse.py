@@ -9,14 +9,15 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from evertcal.forward import (
     collapse_load,
     load_from_tip_deflection,
     max_tip_deflection,
     tip_deflection,
 )
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 LAWS = ("comer", "seed-eq8")
 EPS = np.finfo(np.float64).eps
@@ -144,9 +145,8 @@ def test_round_trip_property(length, p, r, t, e, fraction, law):
 def test_round_trip_dense_across_the_table_split(law, numba_path, monkeypatch):
     # 2e5 random loads over (0, Q_max), plus a dense band around xi = 3 pi / 4, where the
     # inverse switches from its onset table to its collapse table: both paths to 1e-10
-    from evertcal.forward import universal
-
     from evertcal import forward
+    from evertcal.forward import universal
 
     if not numba_path:
         monkeypatch.setattr(universal, "_numba", None)

@@ -17,9 +17,10 @@ xi_L = Q L / (p R^3) fixed scales y by the change of its prefactor.
 import math
 
 import numpy as np
-from evertcal.forward import deflection_profile, tip_deflection, tip_slope
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+
+from evertcal.forward import deflection_profile, tip_deflection, tip_slope
 
 LAWS = ("comer", "seed-eq8")
 EPS = np.finfo(np.float64).eps

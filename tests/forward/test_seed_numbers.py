@@ -20,6 +20,7 @@ import math
 
 import mpmath as mp
 import pytest
+
 from evertcal.forward import (
     collapse_length,
     collapse_load,

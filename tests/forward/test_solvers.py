@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+
 from evertcal.forward import solvers, tip_deflection, tip_slope
 
 LAWS = ("comer", "seed-eq8")

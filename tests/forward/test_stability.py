@@ -8,10 +8,11 @@ the deflection is strictly increasing in load, and y sqrt(1 - Q / Q_max) tends t
 
 import math
 
-import evertcal.forward.universal
 import mpmath as mp
 import numpy as np
 import pytest
+
+import evertcal.forward.universal
 from evertcal.forward import (
     collapse_load,
     curvature_factor,

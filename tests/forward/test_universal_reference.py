@@ -9,6 +9,7 @@ import math
 import mpmath as mp
 import numpy as np
 import pytest
+
 from evertcal.forward import (
     curvature_factor,
     deflection_factor,

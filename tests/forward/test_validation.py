@@ -9,6 +9,7 @@ import re
 
 import numpy as np
 import pytest
+
 from evertcal.forward import (
     collapse_length,
     collapse_load,

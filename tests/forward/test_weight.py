@@ -21,6 +21,7 @@ import textwrap
 import mpmath as mp
 import numpy as np
 import pytest
+
 from evertcal.forward import (
     collapse_length,
     collapse_load,

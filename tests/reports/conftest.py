@@ -7,6 +7,7 @@ are made once per session, and only by the tests that ask for them (all marked s
 import csv
 
 import pytest
+
 from evertcal.datasets import default_materials_path, default_path
 
 SHORT = {"draws": 100, "tune": 150, "chains": 2, "progress": False}

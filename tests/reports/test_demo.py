@@ -12,7 +12,6 @@ def test_demo_runs_its_five_stages_and_writes_the_report(
     bundled_runs, tmp_path, monkeypatch, capsys
 ):
     from evertcal.calib import fit
-
     from evertcal.cli import main
 
     calls = []

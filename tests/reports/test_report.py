@@ -10,6 +10,7 @@ import re
 import numpy as np
 import pandas as pd
 import pytest
+
 from evertcal.cli import main
 from evertcal.datasets import default_materials_path, default_path, load, load_default
 from evertcal.reports.calibration_report import SCENE_TITLES, SECTION_TITLES, seed_validation_rows

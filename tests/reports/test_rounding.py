@@ -11,9 +11,10 @@ from decimal import Decimal
 
 import numpy as np
 import pytest
-from evertcal.reports.rounding import format_interval, format_pm, round_to_uncertainty
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from evertcal.reports.rounding import format_interval, format_pm, round_to_uncertainty
 
 SUPER = str.maketrans("⁻⁰¹²³⁴⁵⁶⁷⁸⁹", "-0123456789")
 
