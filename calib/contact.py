@@ -54,15 +54,14 @@ import numpy as np
 import xarray as xr
 from scipy.special import betaincinv, ndtr, ndtri
 
-from evertcal.forward import (
+from ..forward import (
     deflection_profile,
     load_from_tip_deflection,
     max_tip_deflection,
     tip_pose,
     tip_slope,
 )
-from evertcal.forward._validate import as_float, positive
-
+from ..forward._validate import as_float, positive
 from .draws import STATS, new_tube, posterior_parameters, smoothmax1, specimen_factor
 from .draws import draw_index as _draw_index
 from .draws import flatten as _flat

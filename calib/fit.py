@@ -35,8 +35,7 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from evertcal.atomic import atomic_path
-
+from ..atomic import atomic_path
 from . import approx
 from .model import ModelData, Settings, build_model, prepare
 
@@ -127,7 +126,7 @@ class _InterruptGuard:
 
 
 def _version() -> str:
-    from evertcal import __version__
+    from .. import __version__
 
     return __version__
 

@@ -75,8 +75,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import xarray as xr
 
-from evertcal.datasets.intervals import collapse_intervals
-
+from ..datasets.intervals import collapse_intervals
 from .likelihood import interval_logp
 from .priors import PRIORS
 

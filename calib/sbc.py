@@ -123,9 +123,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from evertcal.datasets.schema import STANDARD_GRAVITY
-from evertcal.forward import collapse_load, tip_deflection
-
+from ..datasets.schema import STANDARD_GRAVITY
+from ..forward import collapse_load, tip_deflection
 from .draws import smoothmax1
 from .model import THRESHOLD_RESOLUTION, Settings
 from .priors import PRIORS
@@ -417,7 +416,7 @@ def simulate_accepted(design: Design, rng: np.random.Generator, max_tries: int =
 
 def load_dataset(design: Design, frame: pd.DataFrame):
     """Load a simulated table through :func:`evertcal.datasets.load` (the real pipeline)."""
-    from evertcal.datasets import load
+    from ..datasets import load
 
     materials = None
     if design.tensile_modulus is not None:

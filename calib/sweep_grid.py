@@ -131,7 +131,7 @@ class Grid:
 
 
 def _parse_value(text, kind: str, name: str) -> float:
-    from ..units import parse
+    from ..datasets.units import parse
 
     if isinstance(text, bool) or not isinstance(text, str | int | float):
         raise GridError(

@@ -12,8 +12,6 @@ from __future__ import annotations
 import argparse
 import importlib
 
-from ..units import parse
-
 __all__ = [
     "Choices",
     "add_beam_args",
@@ -75,6 +73,9 @@ def quantity(kind: str, name: str):
 
     def convert(text: str) -> float:
         try:
+            # imported when a value is read: the datasets package loads xarray
+            from ..datasets.units import parse
+
             return parse(text, kind, name)
         except ValueError as err:
             raise argparse.ArgumentTypeError(str(err)) from None

@@ -28,8 +28,7 @@ import warnings
 import numpy as np
 import xarray as xr
 
-from evertcal.forward import collapse_load
-
+from ..forward import collapse_load
 from .errors import DataWarning
 from .schema import IDENTITY_COLUMNS, SWEPT
 

@@ -108,13 +108,12 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, stats
 
-from evertcal.forward import (
+from ..forward import (
     deflection_factor,
     deflection_profile,
     load_from_tip_deflection,
     tip_deflection,
 )
-
 from . import seed as _seed
 from .schema import to_si
 

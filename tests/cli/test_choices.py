@@ -44,7 +44,7 @@ def test_prediction_conditions_are_the_predict_modules():
 
 
 def test_beam_quantities_are_units_kinds():
-    from evertcal.units import KINDS
+    from evertcal.datasets.units import KINDS
 
     assert {kind for kind, _ in cli_args._BEAM.values()} <= set(KINDS)
 

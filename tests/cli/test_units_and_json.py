@@ -6,8 +6,8 @@ import math
 import pytest
 
 from evertcal.cli import main
+from evertcal.datasets.units import parse
 from evertcal.jsonout import dumps, strict
-from evertcal.units import parse
 
 BEAM = {
     "--load": "0.155N",

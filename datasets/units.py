@@ -1,4 +1,7 @@
-"""Unit strings at the command-line boundary, parsed with pint.
+"""Unit strings at the command-line and grid-file boundary, parsed with pint.
+
+The data loader's column units and these strings share one registry
+(:func:`evertcal.datasets.schema.registry`) and one rule for masses.
 
 Values such as ``"10.34kPa"`` or ``"12.7 mm"`` become floats in SI units. A
 quantity of the wrong kind (a length in kPa) is a clear error. Masses are
@@ -9,7 +12,6 @@ tip loads are often given as hung masses ("15.8 g").
 from __future__ import annotations
 
 import math
-from functools import cache
 
 __all__ = ["KINDS", "parse"]
 
@@ -23,11 +25,10 @@ KINDS = {
 _MIL_HINT = " (pint reads 'mil' as a milliradian; use 'thou')"
 
 
-@cache
 def _registry():
-    import pint
+    from .schema import registry
 
-    return pint.UnitRegistry()
+    return registry()
 
 
 def parse(text: str, kind: str, name: str) -> float:
