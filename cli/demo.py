@@ -78,6 +78,18 @@ def _cmd_demo(args) -> int:
         + ("clear" if clear else "within 2 standard errors, not a clear preference")
         + f"; max Pareto k {max(comparison['pareto_k_max'].values()):.2f})"
     )
+    # the verdict is about synthetic data: say which law its generator used per group
+    laws = {
+        f"{m} {c}": spec["law"]
+        for m, per in default_truth()["collapse"].items()
+        for c, spec in per.items()
+    }
+    by_threshold = [g for g, law in laws.items() if law == "displacement"]
+    note(
+        "the bundled data are synthetic: their generator encodes the seed's claim, a "
+        f"displacement law, for {', '.join(by_threshold) or 'no group'}, and the load law for "
+        "the others; this ranking shows what the comparison recovers, not how real tubes fail"
+    )
     stage(4, f"collapse probabilities and allowables (alpha = {ALPHA:g}) at the seed's conditions")
     predictions = seed_predictions(runs, ds, ALPHA)
     _print_predictions(predictions)

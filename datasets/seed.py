@@ -56,6 +56,7 @@ from .schema import registry
 
 __all__ = [
     "COLUMNS",
+    "collapse_consistency",
     "conditions",
     "implied_collapse_factors",
     "reported",
@@ -250,3 +251,70 @@ def implied_collapse_factors() -> pd.DataFrame:
             "collapse_factor": factor,
         }
     ).reset_index(drop=True)
+
+
+SWEEPS = ("load_sweep", "length_sweep", "pressure_sweep")
+
+
+def collapse_consistency(material: str = "LDPE", construction: str = "everted") -> dict:
+    """How consistent the seed's collapses are across its three sweeps: moment or displacement.
+
+    The seed concludes that a displacement law describes buckling better than the
+    load law. Its own numbers for a group are, per sweep, the collapse factor (the
+    critical moment over pi p R^3, from :func:`implied_collapse_factors`) and the
+    mean tip displacement at collapse with its tube-to-tube SD. If collapse happened
+    at a consistent displacement, the three displacements would agree better than
+    the three moment fractions; if at a consistent moment, the other way round.
+
+    Returns
+    -------
+    dict
+        ``scenes``; ``moment_fraction`` and ``displacement`` (m), each a dict with
+        ``values``, ``mean``, ``sd`` (n - 1) and ``cv`` (sd / mean) over the sweeps;
+        ``displacement_sd_within`` (m, tube-to-tube per sweep, as reported);
+        ``variance_ratio`` (cv_displacement / cv_moment)^2 and its one-sided p-value
+        ``p_value`` under F(n - 1, n - 1), the chance of a ratio at least this large if
+        both quantities were equally consistent (normal errors, equal relative
+        scatter); ``n_sweeps``.
+
+    Notes
+    -----
+    For everted LDPE the seed gives 80 %, 77 % of Q_max and L_max and 120 % of p_min
+    (factors 0.80, 0.77, 0.833) at 39 (SD 7), 29 (SD 4) and 38 (SD 1) mm. The moment
+    fractions vary by about 4 %, the displacements by about 15 %: on the seed's own
+    numbers the moment is the more consistent of the two, and with three sweep means
+    an F(2, 2) ratio needs to exceed 19 to be significant at 5 %.
+    """
+    factors = implied_collapse_factors()
+    rows = factors[(factors["material"] == material) & (factors["construction"] == construction)]
+    moment, disp, within = [], [], []
+    for scene in SWEEPS:
+        hit = rows[rows["scene"] == scene]
+        if hit.empty:
+            raise KeyError(f"the seed reports no collapse ratio for {material}/{construction}")
+        moment.append(float(hit["collapse_factor"].iloc[0]))
+        key = {"scene": scene, "material": material, "construction": construction}
+        disp.append(reported_value("collapse_displacement", **key))
+        within.append(reported_value("collapse_displacement_sd", **key))
+
+    def spread(v):
+        v = np.asarray(v, dtype=float)
+        sd = float(v.std(ddof=1))
+        return {"values": v.tolist(), "mean": float(v.mean()), "sd": sd, "cv": sd / v.mean()}
+
+    from scipy import stats
+
+    m, d = spread(moment), spread(disp)
+    ratio = (d["cv"] / m["cv"]) ** 2
+    n = len(SWEEPS)
+    return {
+        "material": material,
+        "construction": construction,
+        "scenes": list(SWEEPS),
+        "moment_fraction": m,
+        "displacement": d,
+        "displacement_sd_within": within,
+        "variance_ratio": ratio,
+        "p_value": float(stats.f.sf(ratio, n - 1, n - 1)),
+        "n_sweeps": n,
+    }

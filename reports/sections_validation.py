@@ -39,6 +39,63 @@ def validation_section(ds) -> str:
         "experiments are mean collapse factors (Q L / pi p R^3 at collapse); collapse "
         "displacements are the tip deflections at the last held step. Relative obstacle errors "
         "are sum |error| / sum |deflection| per step, a definition the seed does not state.</p>"
+        + consistency_table(ds)
+    )
+
+
+def _bundled(ds) -> bool:
+    """Whether ``ds`` is the bundled synthetic dataset (by its file's SHA-256)."""
+    import hashlib
+
+    from ..datasets import default_path
+
+    digest = hashlib.sha256(default_path().read_bytes()).hexdigest()
+    return ds is not None and ds.attrs.get("sha256", "") == digest
+
+
+def consistency_table(ds=None) -> str:
+    """The seed's own evidence on its collapse claim: moment against displacement."""
+    from ..datasets.seed import collapse_consistency
+
+    c = collapse_consistency()
+    m, d = c["moment_fraction"], c["displacement"]
+    rows = [
+        [
+            "moment fraction (critical moment / pi p R^3)",
+            ", ".join(f"{v:.3f}" for v in m["values"]),
+            f"{m['mean']:.3f}",
+            f"{m['cv']:.1%}",
+        ],
+        [
+            "tip displacement at collapse, mm",
+            ", ".join(f"{v * 1e3:.0f}" for v in d["values"]),
+            f"{d['mean'] * 1e3:.1f}",
+            f"{d['cv']:.1%}",
+        ],
+    ]
+    verdict = "moment" if m["cv"] < d["cv"] else "displacement"
+    return (
+        f"<h3>What the seed's own numbers say ({c['material']}, {c['construction']})</h3>"
+        + table(
+            ["quantity", "load, length, pressure sweep", "mean", "CV across sweeps"], rows, left=2
+        )
+        + f'<p class="note">The seed concludes that a displacement law describes buckling better. '
+        f"Across its three sweeps the {verdict} at collapse is the more consistent: a CV of "
+        f"{m['cv']:.1%} for the moment fraction against {d['cv']:.1%} for the displacement "
+        f"(within-sweep tube-to-tube SDs of the displacement "
+        f"{', '.join(f'{v * 1e3:.0f}' for v in c['displacement_sd_within'])} mm). Three sweep "
+        f"means decide little: the variance ratio {c['variance_ratio']:.1f} has a one-sided "
+        f"p-value of {c['p_value']:.2f} under F(2, 2), which needs about 19 for 5 %. Neither law "
+        "is settled by the seed's tubes; the collapse-law comparison of this report weighs the "
+        "data."
+        + (
+            " These are the bundled synthetic data, whose generator encodes the seed's claim "
+            "(a displacement law) for this group: a verdict on them shows what the comparison "
+            "recovers, not how real tubes fail."
+            if _bundled(ds)
+            else ""
+        )
+        + "</p>"
     )
 
 

@@ -6,6 +6,7 @@ import os
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from evertcal.datasets import reported, reported_value
@@ -164,3 +165,23 @@ def test_every_quote_is_verbatim_in_the_seed():
     for source in reported()["source"]:
         quote = source.split(": \u201c", 1)[1].rstrip("\u201d")
         assert norm(quote) in text, quote
+
+
+def test_collapse_consistency_of_the_seeds_everted_ldpe():
+    from evertcal.datasets.seed import collapse_consistency
+
+    c = collapse_consistency()
+    # the seed's Results: 80 % of Q_max, 77 % of L_max, 120 % of p_min (factor 1 / 1.2),
+    # at 39 (SD 7), 29 (SD 4) and 38 (SD 1) mm
+    np.testing.assert_allclose(c["moment_fraction"]["values"], [0.80, 0.77, 1 / 1.2], rtol=1e-12)
+    np.testing.assert_allclose(c["displacement"]["values"], [0.039, 0.029, 0.038], rtol=1e-12)
+    np.testing.assert_allclose(c["displacement_sd_within"], [0.007, 0.004, 0.001], rtol=1e-12)
+    # worked by hand: mean 0.80111, sd 0.031681 -> cv 0.039547; mean 35.333 mm,
+    # sd 5.5076 mm -> cv 0.15587; ratio (0.15587 / 0.039547)^2 = 15.536
+    assert c["moment_fraction"]["cv"] == pytest.approx(0.0395467, rel=1e-5)
+    assert c["displacement"]["cv"] == pytest.approx(0.1558746, rel=1e-5)
+    assert c["variance_ratio"] == pytest.approx(15.5357, rel=1e-4)
+    # F(2, 2) has survival function 1 / (1 + f): the p-value in closed form
+    assert c["p_value"] == pytest.approx(1 / (1 + c["variance_ratio"]), rel=1e-12)
+    with pytest.raises(KeyError, match="no collapse ratio for PVC/everted"):
+        collapse_consistency("PVC")

@@ -229,3 +229,16 @@ def test_seed_conditions_are_the_seeds_with_the_datas_geometry(bundled):
     # tip load of 0.155 N"; the nylon wall is 0.12 mm and the radius 12.7 mm in the data
     assert (c["load"], c["length"], c["pressure"]) == pytest.approx((0.155, 0.357, 10.34e3))
     assert (c["radius"], c["thickness"]) == pytest.approx((12.7e-3, 0.12e-3))
+
+
+def test_seed_consistency_table_states_both_cvs_and_the_synthetic_caveat():
+    from evertcal.datasets import load_default
+    from evertcal.reports.sections_validation import consistency_table
+
+    ds = load_default()
+    text = consistency_table(ds)
+    # the seed's numbers (datasets.seed.collapse_consistency): CVs 4.0 % and 15.6 %
+    assert "4.0%" in text and "15.6%" in text and "F(2, 2)" in text
+    assert "bundled synthetic data" in text
+    other = ds.assign_attrs(sha256="another table")
+    assert "bundled synthetic data" not in consistency_table(other)
