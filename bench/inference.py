@@ -38,7 +38,7 @@ Wall time
 Parameter errors
     For each scalar of :data:`PARAMETERS` (``modulus`` per material, which gives the
     same numbers as ``modulus_ratio``; ``collapse_factor`` per material x
-    construction; ``sigma`` per material; ``collapse_scatter``): the error of the
+    construction; ``sigma`` per material x construction; ``collapse_scatter``): the error of the
     posterior mean in reference sds, ``|mean - ref_mean| / ref_sd``, and the sd
     ratio ``sd / ref_sd`` (:func:`moment_errors`).
 Collapse probability

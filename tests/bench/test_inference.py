@@ -180,7 +180,9 @@ def test_tiny_benchmark_runs_end_to_end():
         assert r["mean_error_max"] >= 0 and r["sd_ratio_min"] > 0
         assert 0 <= r["prob_error_max"] <= 1
         # every key parameter of the load-sweep model is compared
-        assert {"modulus[LDPE]", "sigma[nylon]", "collapse_scatter"} <= set(r["parameters"])
+        assert {"modulus[LDPE]", "sigma[nylon,straight]", "collapse_scatter"} <= set(
+            r["parameters"]
+        )
     assert len(results["conditions"]) == 4 * len(bi.FRACTIONS)  # 2 materials x 2 constructions
     table = bi.format_table(results)
     for name in bi.METHODS:

@@ -191,7 +191,7 @@ def test_approximate_run_has_the_groups_and_names_of_a_nuts_run(runs, sweep, met
 def test_summary_and_diagnostics_of_an_approximate_run(runs, method):
     run = runs[method]
     table = fit.summary(run)
-    assert {"modulus[LDPE]", "collapse_scatter", "sigma[nylon]"} <= set(table)
+    assert {"modulus[LDPE]", "collapse_scatter", "sigma[nylon,straight]"} <= set(table)
     for row in table.values():
         assert row["q05"] <= row["mean"] <= row["q95"] and row["sd"] > 0
     diag = fit.diagnostics(run)

@@ -179,7 +179,7 @@ def test_bundled_report_numbers_are_the_runs_rounded(bundled_report, bundled_run
     s = fit.summary(fit.load_run(bundled_runs["load"]))
     v = s["modulus[LDPE]"]
     assert format_pm(v["mean"] / 1e6, v["sd"] / 1e6, unit="MPa") in text
-    v = s["sigma[nylon]"]
+    v = s["sigma[nylon,straight]"]
     assert format_pm(v["mean"] * 1e3, v["sd"] * 1e3, unit="mm") in text
     cmp = fit.compare({law: fit.load_run(p) for law, p in bundled_runs.items()})
     other = cmp["ranking"][1]
