@@ -1,0 +1,689 @@
+"""Exact grouped cross-validation by refitting: held-out specimens scored as new tubes.
+
+PSIS-LOO approximates leave-one-out from one fit. On the collapse brackets it
+fails (Pareto k far above ArviZ's threshold in the groups the collapse-law
+question turns on), so :func:`compare_cv` refits instead: each fold leaves out
+whole specimens, refits :func:`evertcal.calib.fit.calibrate` on the rest with the
+same settings, and scores every left-out specimen as a new tube of its
+(material, construction) group.
+
+Folds
+-----
+``"specimen"``: leave one specimen out (one fold per scored specimen);
+``"kfold:K"``: K folds of specimens, stratified by material x construction
+(within each group the specimens are shuffled with ``seed`` and dealt to the
+folds in turn, continuing across groups, so fold sizes differ by at most one).
+Only specimens with a scored observation (tip deflections or a collapse
+bracket) are dealt to folds; the others (obstacle specimens in the bundled
+data) stay in every training set.
+
+The score of a held-out specimen
+--------------------------------
+Per posterior draw s of the refit, with the tube's own variations integrated
+out (the definition of a new tube in :mod:`evertcal.calib.draws`)::
+
+    p_s = E_tube[ prod_i Normal(y_i | mu_i(E_new, scale_new), sigma_s) * P_s(brackets | tube) ]
+
+and elpd = log mean_s p_s. The tip deflections y_i of a tube and its collapse
+brackets are scored jointly, since they share the tube.
+
+- log E_new = log modulus_s + specimen_modulus_scatter_s z_E. The deflections
+  scale as 1 / E_new at a fixed wrinkle scale, so the forward model is
+  evaluated once per draw (and wrinkle scale) at E = 1. z_E is integrated by
+  adaptive Gauss-Hermite (``nodes`` points): centred and scaled at the
+  Gauss-Newton mode of the deflections' likelihood times the tube prior. A
+  tube's deflections pin its modulus to about 1 % while the tube scatter is
+  about 10 %, so nodes placed on the prior alone would miss the peak.
+- Load law: log f_new = log collapse_factor_s + collapse_scatter_s z_f, wrinkle
+  scale smoothmax(1, f_new), and P(bracket | f_new) = 1[lo < f_new <= hi] in
+  moment fraction. The indicator is integrated exactly: Gauss-Legendre
+  (``nodes`` points) in the normal CDF between Phi(z_lo) and Phi(z_hi) (in the
+  upper tail, in the survival function), with total weight
+  Phi(z_hi) - Phi(z_lo). A specimen with several brackets has one f_new, inside
+  all of them (their intersection), as in the model.
+- Displacement law (threshold constructions): wrinkle scale 1, and each
+  bracket has P = Phi-interval of log d_new ~ Normal(log displacement_threshold_s,
+  spread_s) between the logs of that tube's modelled deflections at the held
+  and collapsed steps (1 / E_new times those at E = 1; xi capped at the model's
+  ``XI_CAP``; an absent end is 0 or infinity), spread = sqrt(threshold_scatter^2
+  + threshold_resolution^2) (:func:`evertcal.calib.likelihood.interval_logp_np`).
+- Everything is accumulated in log space (logsumexp).
+
+Not scored: marker deflections of profile and obstacle scenes, and tip slopes.
+They are left out of every held-out score (a marginal score of the rest, the
+same for both laws), and they still inform every refit that trains on their
+specimen.
+
+The comparison
+--------------
+:func:`compare_cv` sums the per-specimen elpd over all held-out specimens and
+per material x construction, with the paired difference between two runs and
+its standard error sqrt(n var(diff_i)) over the specimens, and says which run
+is better and whether decisively (|diff| > 2 se).
+
+PSIS-LOO reliability
+--------------------
+:func:`loo_reliability` says whether a run's PSIS-LOO has Pareto k above
+ArviZ's threshold for its number of draws S, min(1 - 1 / log10(S), 0.7)
+(``good_k`` of ``az.loo``'s result), so that no verdict rests on a broken
+approximation.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import xarray as xr
+from scipy import special
+
+from ..forward import tip_deflection
+from .draws import draw_index, flatten, posterior, posterior_parameters, smoothmax1
+from .fit import calibrate, run_settings
+from .likelihood import interval_logp_np
+from .model import XI_CAP, Settings, prepare
+
+__all__ = [
+    "CV_DEFAULTS",
+    "compare_cv",
+    "cv_recommendation",
+    "good_k",
+    "heldout_score",
+    "loo_reliability",
+    "make_folds",
+    "parse_cv",
+    "scored_specimens",
+    "summarize",
+]
+
+CV_DEFAULTS = {"draws": 500, "tune": 500, "chains": 2}
+"""Sampler settings of each refit unless given: modest, there are many refits."""
+NODES = 16
+AUTO_K = 5  # ``--cv auto`` runs kfold:5 when PSIS-LOO is unreliable
+
+
+def parse_cv(text: str) -> tuple[str, int | None]:
+    """``"specimen"``, ``"kfold:K"`` or ``"auto"`` as (kind, K); K is None but for kfold."""
+    text = str(text).strip()
+    if text in ("specimen", "auto"):
+        return text, None
+    head, _, tail = text.partition(":")
+    if head == "kfold":
+        try:
+            k = int(tail)
+        except ValueError:
+            k = 0
+        if k >= 2:
+            return "kfold", k
+        raise ValueError(f"kfold needs an integer number of folds >= 2 (kfold:5), got {text!r}")
+    raise ValueError(f"cv must be 'specimen', 'kfold:K' or 'auto', got {text!r}")
+
+
+def _specimen_groups(ds: xr.Dataset) -> dict[str, tuple[str, str]]:
+    spec = ds["specimen"].values.astype(str).tolist()
+    mat = ds["material"].values.astype(str).tolist()
+    con = ds["construction"].values.astype(str).tolist()
+    out: dict[str, tuple[str, str]] = {}
+    for s, m, c in zip(spec, mat, con, strict=True):
+        out.setdefault(s, (m, c))
+    return out
+
+
+def scored_specimens(ds: xr.Dataset) -> list[str]:
+    """The specimens with a scored observation (tip deflections or a collapse bracket)."""
+    data = prepare(ds)
+    idx = set()
+    for term in (data.tip, data.collapse):
+        if term:
+            idx |= {int(i) for i in term["spec"]}
+    return [str(s) for i, s in enumerate(data.specimens) if i in idx]
+
+
+def make_folds(ds: xr.Dataset, cv: str = "kfold:5", seed: int = 0) -> list[list[str]]:
+    """The held-out specimens of each fold; every scored specimen is in exactly one.
+
+    ``"specimen"``: one fold per scored specimen, in order of appearance.
+    ``"kfold:K"``: K folds stratified by material x construction and seeded (see the
+    module docstring). Raises ValueError for an unknown ``cv`` (``"auto"`` included:
+    it is resolved by :func:`compare_cv`), or K above the number of scored specimens.
+    """
+    kind, k = parse_cv(cv)
+    if kind == "auto":
+        raise ValueError("cv 'auto' chooses whether to refit; make_folds needs specimen or kfold:K")
+    specs = scored_specimens(ds)
+    if not specs:
+        raise ValueError("the data hold no tip deflection or collapse bracket to score")
+    if kind == "specimen":
+        return [[s] for s in specs]
+    if k > len(specs):
+        raise ValueError(
+            f"kfold:{k} needs at least {k} scored specimens, the data have {len(specs)}"
+        )
+    group = _specimen_groups(ds)
+    strata: dict[tuple[str, str], list[str]] = {}
+    for s in specs:
+        strata.setdefault(group[s], []).append(s)
+    rng = np.random.default_rng(seed)
+    folds: list[list[str]] = [[] for _ in range(k)]
+    start = 0
+    for key in sorted(strata):
+        members = strata[key]
+        for j, i in enumerate(rng.permutation(len(members))):
+            folds[(start + j) % k].append(members[i])
+        start += len(members)
+    order = {s: i for i, s in enumerate(specs)}
+    return [sorted(f, key=order.__getitem__) for f in folds]
+
+
+def _subset(ds: xr.Dataset, specimens, keep: bool, label: str) -> xr.Dataset:
+    mask = np.isin(ds["specimen"].values.astype(str), list(specimens))
+    out = ds.isel(obs=np.flatnonzero(mask if keep else ~mask))
+    # the data differ from the file's: its hash no longer describes them
+    out.attrs = {**ds.attrs, "source": f"{ds.attrs.get('source', '')} ({label})", "sha256": ""}
+    return out
+
+
+# --- the new-tube score --------------------------------------------------------------
+
+
+def _flat_sigma(post: xr.Dataset, material: str, construction: str, index=None) -> np.ndarray:
+
+    sig = post["sigma"]
+    sel = {"material": material}
+    if "construction" in sig.dims:
+        sel["construction"] = construction
+    return flatten(sig.sel(sel), index)
+
+
+def _unit_deflection(term: dict, rows, scale, law: str, end: str = "") -> np.ndarray:
+    """Modelled tip deflection at E = 1 for wrinkle scale ``scale`` (..., 1), rows last.
+
+    The model's xi_L / s is capped at XI_CAP (huge but finite near the hinge): the
+    pressure is raised to at least Q L / (R^3 XI_CAP), which is the same thing.
+    """
+    q, length, p, r, t = (
+        np.asarray(term[f"{k}{end}"], dtype=np.float64)[rows]
+        for k in ("load", "length", "pressure", "radius", "thickness")
+    )
+    p_eff = np.maximum(p * scale, q * length / (r**3 * XI_CAP))
+    return tip_deflection(q, length, p_eff, r, t, 1.0, law=law)
+
+
+def _gauss_newton_centre(a, y, sigma, m, tau, iters=4):
+    """Mode and variance in u = log E of prod_i Normal(y_i | a_i e^-u, sigma) Normal(u | m, tau).
+
+    ``a`` (..., n) and ``y`` (n,); ``sigma``, ``m``, ``tau`` of shape (...). Gauss-Newton
+    steps from the likelihood's own Gaussian approximation combined with the prior; the
+    prior (m, tau^2) where there are no deflections, and (m, 0) where tau is 0.
+    """
+    fixed = tau <= 0
+    prior_prec = 1.0 / np.where(fixed, 1.0, tau) ** 2
+    if a.shape[-1] == 0:
+        return m + 0.0 * tau, np.where(fixed, 0.0, tau**2)
+    s2 = sigma**2
+    saa = (a * a).sum(-1)
+    say = (a * y).sum(-1)
+    good = say > 0
+    w = np.where(good, say / np.where(good, saa, 1.0), np.exp(-m))
+    prec_lik = np.where(good, w * w * saa / s2, 0.0)
+    u = (prec_lik * -np.log(w) + prior_prec * m) / (prec_lik + prior_prec)
+    for _ in range(iters):
+        mu = a * np.exp(-u)[..., None]
+        grad = -((y - mu) * mu).sum(-1) / s2 - (u - m) * prior_prec
+        curv = (mu * mu).sum(-1) / s2 + prior_prec
+        u = u + np.clip(grad / curv, -0.5, 0.5)
+    mu = a * np.exp(-u)[..., None]
+    var = 1.0 / ((mu * mu).sum(-1) / s2 + prior_prec)
+    return np.where(fixed, m, u), np.where(fixed, 0.0, var)
+
+
+def _integrate_modulus(a, y, sigma, m, tau, bracket_fn, nodes):
+    """Log E_z_E[prod_i N(y_i | a_i / E_new, sigma) * bracket(E_new)] over the tube modulus.
+
+    ``a`` (..., n): deflections at E = 1; ``sigma``, ``m`` (log modulus), ``tau``
+    (modulus scatter) of shape (...); ``bracket_fn(u)`` the log bracket probability at
+    u = log E_new (shape (..., nodes)), or None. Adaptive Gauss-Hermite (module
+    docstring). Returns (log joint, log deflections alone), each of shape (...).
+    """
+    x, wts = np.polynomial.hermite.hermgauss(nodes)
+    c, v = _gauss_newton_centre(a, y, sigma, m, tau)
+    sd = np.sqrt(v)[..., None]
+    u = c[..., None] + np.sqrt(2.0) * sd * x  # (..., nodes)
+    m_, tau_ = m[..., None], tau[..., None]
+    fixed = tau_ <= 0  # no tube scatter: the one modulus, at every node
+    t = np.where(fixed, 1.0, tau_)
+    ratio = -0.5 * ((u - m_) / t) ** 2 + x**2 + 0.5 * np.log(np.where(fixed, 1.0, sd / t) ** 2)
+    log_w = np.log(wts / np.sqrt(np.pi)) + np.where(fixed, 0.0, ratio)
+    sig = sigma[..., None, None]
+    mu = a[..., None, :] * np.exp(-u)[..., None]  # (..., nodes, n)
+    ll = (-0.5 * ((y - mu) / sig) ** 2 - np.log(sig) - 0.5 * np.log(2 * np.pi)).sum(-1)
+    tip = special.logsumexp(log_w + ll, axis=-1)
+    if bracket_fn is None:
+        return tip, tip
+    return special.logsumexp(log_w + ll + bracket_fn(u), axis=-1), tip
+
+
+def _cdf_nodes(z_lo, z_hi, nodes):
+    """Gauss-Legendre nodes z (S, nodes) in the standard normal CDF between z_lo and z_hi.
+
+    The weights (nodes,) sum to 1: the nodes integrate E[g(z) | z_lo < z <= z_hi]. In
+    the upper tail they are placed in the survival function, where the CDF keeps no
+    digits.
+    """
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    t = 0.5 * (1.0 + x)
+    with np.errstate(invalid="ignore"):  # -inf + inf: the whole line, either side will do
+        upper = (z_lo + z_hi > 0)[:, None]
+    a_lo, a_hi = special.ndtr(z_lo)[:, None], special.ndtr(z_hi)[:, None]
+    b_lo, b_hi = special.ndtr(-z_hi)[:, None], special.ndtr(-z_lo)[:, None]
+    with np.errstate(divide="ignore"):
+        z = np.where(
+            upper,
+            -special.ndtri(b_lo + (b_hi - b_lo) * t),
+            special.ndtri(a_lo + (a_hi - a_lo) * t),
+        )
+    # a bracket so far in a tail that its probability underflows: nodes at its end
+    return np.clip(z, -38.0, 38.0), 0.5 * w
+
+
+def _group_draws(run, material, construction, max_draws, seed):
+    params = posterior_parameters(run, material, construction, max_draws=max_draws, seed=seed)
+    post = posterior(run)
+    n = post.sizes["chain"] * post.sizes["draw"]
+
+    params["sigma"] = _flat_sigma(post, material, construction, draw_index(n, max_draws, seed))
+    return params
+
+
+def heldout_score(
+    run: xr.DataTree, heldout: xr.Dataset, *, nodes: int = NODES, max_draws=None, seed: int = 0
+) -> list[dict]:
+    """Per-draw log score of each held-out specimen in ``heldout`` as a new tube of its group.
+
+    Parameters
+    ----------
+    run : xarray.DataTree
+        A calibration run fitted without these specimens (any run whose groups include
+        theirs; the test uses a posterior made by hand).
+    heldout : xarray.Dataset
+        The held-out specimens' rows, as loaded.
+    nodes : int
+        Quadrature nodes per integrated variation (tube modulus; load-law collapse factor).
+    max_draws, seed
+        As in :func:`evertcal.calib.draws.posterior_parameters`.
+
+    Returns
+    -------
+    list of dict
+        One per specimen with a scored observation: ``specimen``, ``material``,
+        ``construction``, ``collapse_law``, ``n_tip``, ``n_brackets``, and per draw
+        (1-D arrays) ``logp`` (deflections and brackets jointly), ``logp_tip``
+        (deflections alone) and ``logp_collapse`` (brackets alone); ``elpd``,
+        ``elpd_tip``, ``elpd_collapse`` are log mean_s exp of each.
+    """
+    if not isinstance(nodes, int | np.integer) or isinstance(nodes, bool) or nodes < 2:
+        raise ValueError(f"nodes must be an integer >= 2, got {nodes!r}")
+    data = prepare(heldout)
+    settings = run_settings(run)
+    law = settings.law
+    cache: dict = {}
+    rows = []
+    tip, col = data.tip, data.collapse
+    for i, name in enumerate(data.specimens):
+        t_rows = np.flatnonzero(tip["spec"] == i) if tip else np.zeros(0, int)
+        c_rows = np.flatnonzero(col["spec"] == i) if col else np.zeros(0, int)
+        if not t_rows.size and not c_rows.size:
+            continue
+        m = data.materials[data.spec_material[i]]
+        c = data.constructions[data.spec_construction[i]]
+        if (m, c) not in cache:
+            cache[m, c] = _group_draws(run, m, c, max_draws, seed)
+        p = cache[m, c]
+        lp, lp_tip, lp_col = _specimen_logp(p, tip, t_rows, col, c_rows, law, nodes)
+        n_draws = lp.size
+        rows.append(
+            {
+                "specimen": name,
+                "material": m,
+                "construction": c,
+                "collapse_law": p["collapse_law"],
+                "n_tip": int(t_rows.size),
+                "n_brackets": int(c_rows.size),
+                "logp": lp,
+                "logp_tip": lp_tip,
+                "logp_collapse": lp_col,
+                **{
+                    f"elpd{k}": float(special.logsumexp(v) - np.log(n_draws))
+                    for k, v in (("", lp), ("_tip", lp_tip), ("_collapse", lp_col))
+                },
+            }
+        )
+    return rows
+
+
+def _specimen_logp(p, tip, t_rows, col, c_rows, law, nodes):
+    """Per-draw log p_s of one specimen: (joint, deflections alone, brackets alone)."""
+    S = p["modulus"].size
+    y = tip["y"][t_rows] if t_rows.size else np.zeros(0)
+    m, tau, sigma = np.log(p["modulus"]), p["modulus_scatter"], p["sigma"]
+    zeros = np.zeros(S)
+    if p["collapse_law"] == "load":
+        # the wrinkle scale smoothmax(1, f_new) moves the deflections: f_new is
+        # integrated over the bracket (its whole law where there is none)
+        lo, hi = 0.0, np.inf
+        if c_rows.size:
+            lo = float(np.max(col["lo"][c_rows]))
+            hi = float(np.min(col["hi"][c_rows]))
+        whole = _load_tip(p, tip, t_rows, y, law, nodes, 0.0, np.inf)
+        if not lo < hi:  # brackets that do not overlap: no one tube has them all
+            return np.full(S, -np.inf), whole, np.full(S, -np.inf)
+        if not c_rows.size:
+            return whole, whole, zeros
+        log_pb = interval_logp_np(lo, hi, p["collapse_factor"], p["collapse_scatter"])
+        given = _load_tip(p, tip, t_rows, y, law, nodes, lo, hi)
+        return log_pb + given, whole, log_pb
+    a = _unit_deflection(tip, t_rows, np.ones((S, 1)), law)
+    if p["collapse_law"] != "displacement" or not c_rows.size:
+        joint, _ = _integrate_modulus(a, y, sigma, m, tau, None, nodes)
+        return joint, joint, zeros
+    ends = []
+    for end, present, absent in (("held", "has_lo", 0.0), ("collapsed", "has_hi", np.inf)):
+        unit = _unit_deflection(col, c_rows, np.ones((S, 1)), law, f"_{end}")  # (S, b)
+        ends.append(np.where(col[present][c_rows], unit, absent))
+    thr = p["displacement_threshold"][:, None, None]
+    spread = p["threshold_spread"][:, None, None]
+
+    def bracket_fn(u):
+        e = np.exp(-u)[..., None]  # (S, nodes, 1): every deflection scales as 1 / E_new
+        return interval_logp_np(ends[0][:, None] * e, ends[1][:, None] * e, thr, spread).sum(-1)
+
+    joint, alone = _integrate_modulus(a, y, sigma, m, tau, bracket_fn, nodes)
+    none = np.zeros((S, 0))
+    col_alone, _ = _integrate_modulus(none, np.zeros(0), sigma, m, tau, bracket_fn, nodes)
+    return joint, alone, col_alone
+
+
+def _load_tip(p, tip, t_rows, y, law, nodes, lo, hi):
+    """Log E[prod_i N(y_i | .) | lo < f_new <= hi] of a load-law tube, per draw."""
+    S = p["modulus"].size
+    if not t_rows.size:
+        return np.zeros(S)
+    cf, scat = p["collapse_factor"], p["collapse_scatter"]
+    with np.errstate(divide="ignore"):
+        z_lo = (np.log(lo) - np.log(cf)) / scat
+        z_hi = (np.log(hi) - np.log(cf)) / scat
+    z, w = _cdf_nodes(z_lo, z_hi, nodes)  # (S, nf), (nf,)
+    scale = smoothmax1(cf[:, None] * np.exp(scat[:, None] * z))
+    a = _unit_deflection(tip, t_rows, scale[..., None], law)  # (S, nf, n)
+    col = (slice(None), None)
+    tip_f, _ = _integrate_modulus(
+        a, y, p["sigma"][col], np.log(p["modulus"])[col], p["modulus_scatter"][col], None, nodes
+    )
+    return special.logsumexp(np.log(w) + tip_f, axis=-1)
+
+
+# --- PSIS-LOO reliability ----------------------------------------------------------
+
+
+def good_k(n_draws: int) -> float:
+    """ArviZ's Pareto k threshold for S draws: min(1 - 1 / log10(S), 0.7) (0.7 for S <= 1)."""
+    return min(1.0 - 1.0 / np.log10(n_draws), 0.7) if n_draws > 1 else 0.7
+
+
+def loo_reliability(run: xr.DataTree, var_name: str = "collapse") -> dict:
+    """Whether a run's PSIS-LOO of ``var_name`` can be trusted: Pareto k against ArviZ's threshold.
+
+    Returns ``{"var_name", "n_draws", "good_k", "pareto_k_max", "n_bad", "n",
+    "reliable", "message"}``; ``good_k`` is the ``good_k`` of ``az.loo``'s result (the
+    formula of :func:`good_k` where ArviZ gives none), ``n_bad`` the number of
+    observations above it. An undefined k (a constant log-likelihood, an outcome that is
+    certain under every draw) counts as 0, as in :func:`evertcal.calib.comparison`.
+    """
+    import arviz as az
+
+    if "log_likelihood" not in run.children or var_name not in run["log_likelihood"]:
+        raise ValueError(f"the run has no log-likelihood {var_name!r} to approximate LOO with")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the Pareto-k warning is what this reports
+        loo = az.loo(run, var_name=var_name, pointwise=True)
+    post = run["posterior"]
+    n_draws = int(post.sizes["chain"] * post.sizes["draw"])
+    threshold = getattr(loo, "good_k", None)
+    threshold = float(threshold) if threshold is not None else good_k(n_draws)
+    k = np.nan_to_num(np.asarray(loo.pareto_k, dtype=float).ravel(), nan=0.0)
+    n_bad = int(np.count_nonzero(k > threshold))
+    k_max = float(k.max()) if k.size else 0.0
+    message = (
+        f"PSIS-LOO of {var_name!r} is reliable (max Pareto k {k_max:.2f} <= {threshold:.2f} "
+        f"for {n_draws} draws)"
+        if not n_bad
+        else f"PSIS-LOO of {var_name!r} is unreliable: {n_bad} of {k.size} observations have "
+        f"Pareto k above {threshold:.2f} (ArviZ's threshold for {n_draws} draws; max "
+        f"{k_max:.2f}); no verdict should rest on it: compare by refitting (--cv kfold:5 or "
+        "--cv specimen)"
+    )
+    return {
+        "var_name": var_name,
+        "n_draws": n_draws,
+        "good_k": threshold,
+        "pareto_k_max": k_max,
+        "n_bad": n_bad,
+        "n": int(k.size),
+        "reliable": not n_bad,
+        "message": message,
+    }
+
+
+def cv_recommendation(runs: dict[str, xr.DataTree]) -> dict:
+    """PSIS-LOO reliability of each run, and whether a comparison should refit instead.
+
+    Returns ``{"reliability": {name: loo_reliability(...)}, "refit": bool, "messages":
+    [...]}``, ``refit`` true when any run's PSIS-LOO is unreliable (``--cv auto`` then
+    runs the grouped refits).
+    """
+    rel = {k: loo_reliability(t) for k, t in runs.items()}
+    bad = [f"{k}: {r['message']}" for k, r in rel.items() if not r["reliable"]]
+    return {"reliability": rel, "refit": bool(bad), "messages": bad}
+
+
+# --- the comparison ----------------------------------------------------------------
+
+
+def _as_settings(runs_or_settings, ds):
+    """Names, settings and the data from runs (DataTree) or Settings, as given."""
+    if not isinstance(runs_or_settings, dict):
+        runs_or_settings = {
+            (v.collapse_law if isinstance(v, Settings) else run_settings(v).collapse_law): v
+            for v in runs_or_settings
+        }
+    if len(runs_or_settings) != 2:
+        raise ValueError(
+            f"compare_cv needs exactly two runs or settings (with distinct names), "
+            f"got {len(runs_or_settings)}"
+        )
+    settings, data = {}, None
+    for name, v in runs_or_settings.items():
+        if isinstance(v, Settings):
+            settings[name] = v
+        elif isinstance(v, xr.DataTree):
+            settings[name] = run_settings(v)
+            if data is None and "evertcal_data" in v.children:
+                data = v["evertcal_data"].to_dataset()
+        else:
+            raise TypeError(f"{name!r}: expected a run (DataTree) or Settings, got {type(v)!r}")
+    if ds is None:
+        ds = data
+    if ds is None:
+        raise ValueError("no data: pass ds, or runs that carry their evertcal_data")
+    trees = [v for v in runs_or_settings.values() if isinstance(v, xr.DataTree)]
+    shas = {str(t.attrs.get("data_sha256", "")) for t in trees}
+    if len(shas) > 1:
+        raise ValueError(f"the runs were fitted to different data: {sorted(shas)}")
+    return settings, ds
+
+
+def _check_fold(train: xr.Dataset, held: xr.Dataset, fold: int) -> None:
+    have = (
+        set(train["material"].values.astype(str)),
+        set(train["construction"].values.astype(str)),
+    )
+    for key, axis in (("material", 0), ("construction", 1)):
+        missing = sorted(set(held[key].values.astype(str)) - have[axis])
+        if missing:
+            raise ValueError(
+                f"fold {fold} leaves out every specimen of {key} {missing}: its refit has no "
+                f"such {key} to score them with (use more specimens, or fewer folds)"
+            )
+
+
+def _paired(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    d = a - b
+    n = d.size
+    with np.errstate(invalid="ignore"):
+        se = float(np.sqrt(n * d.var(ddof=1))) if n > 1 else float("inf")
+    return float(d.sum()), se
+
+
+def _verdict(names, diff, se):
+    if not np.isfinite(diff):
+        better = names[0] if diff > 0 else names[1]
+        return better, True
+    better = names[0] if diff > 0 else names[1]
+    return (better if diff != 0 else None), bool(abs(diff) > 2 * se)
+
+
+def summarize(pointwise: list[dict], names: list[str], n_folds: int, cv: str) -> dict:
+    """The table of :func:`compare_cv` from its per-specimen rows (see there)."""
+    a, b = names
+
+    def row(sel):
+        ea = np.array([r["elpd"][a] for r in sel])
+        eb = np.array([r["elpd"][b] for r in sel])
+        diff, se = _paired(ea, eb)
+        better, decisive = _verdict(names, diff, se)
+        return {
+            "n_specimens": len(sel),
+            "elpd": {a: float(ea.sum()), b: float(eb.sum())},
+            "diff": diff,
+            "se": se,
+            "better": better,
+            "decisive": decisive,
+        }
+
+    groups = list(dict.fromkeys((r["material"], r["construction"]) for r in pointwise))
+    by_group = []
+    for m, c in groups:
+        sel = [r for r in pointwise if (r["material"], r["construction"]) == (m, c)]
+        by_group.append({"material": m, "construction": c, **row(sel)})
+    return {
+        "cv": cv,
+        "names": list(names),
+        "n_folds": n_folds,
+        "total": row(pointwise),
+        "by_group": by_group,
+        "pointwise": pointwise,
+    }
+
+
+def compare_cv(
+    runs_or_settings,
+    ds: xr.Dataset | None = None,
+    cv: str = "kfold:5",
+    *,
+    draws: int = CV_DEFAULTS["draws"],
+    tune: int = CV_DEFAULTS["tune"],
+    chains: int = CV_DEFAULTS["chains"],
+    seed: int = 0,
+    sampler: str = "nutpie",
+    nodes: int = NODES,
+    progress=None,
+) -> dict:
+    """Exact grouped cross-validation of two runs (or settings) by refitting each fold.
+
+    Parameters
+    ----------
+    runs_or_settings : dict or sequence
+        Two runs (DataTree; their settings are reused) or two :class:`Settings`, by name
+        (a sequence is named by collapse law).
+    ds : xarray.Dataset, optional
+        The data; by default the runs' own ``evertcal_data``.
+    cv : str
+        ``"specimen"`` (leave one specimen out) or ``"kfold:K"`` (see :func:`make_folds`);
+        ``"auto"`` refits with kfold:5 only when a run's PSIS-LOO is unreliable
+        (:func:`cv_recommendation`), and otherwise returns None.
+    draws, tune, chains, seed, sampler
+        Of each refit (:func:`evertcal.calib.fit.calibrate`); fold k uses ``seed + k``.
+    nodes : int
+        Quadrature nodes per integrated tube variation.
+    progress : callable, optional
+        Called with a line of text before each refit.
+
+    Returns
+    -------
+    dict or None
+        ``cv``, ``names``, ``n_folds``, ``folds`` (held-out specimens), ``total`` and
+        ``by_group`` (per material x construction: ``n_specimens``, ``elpd`` per run,
+        ``diff`` = first minus second, its paired ``se`` over held-out specimens,
+        ``better`` and ``decisive`` = |diff| > 2 se), ``pointwise`` (per held-out
+        specimen: group, fold, ``n_tip``, ``n_brackets``, ``elpd``, ``elpd_tip``,
+        ``elpd_collapse`` per run), ``refit_s`` (wall time of the refits) and
+        ``settings`` of the refits. None for ``"auto"`` when PSIS-LOO is reliable.
+    """
+    kind, _ = parse_cv(cv)
+    settings, ds = _as_settings(runs_or_settings, ds)
+    names = list(settings)
+    if kind == "auto":
+        trees = {k: v for k, v in dict(runs_or_settings).items() if isinstance(v, xr.DataTree)}
+        if len(trees) == 2 and not cv_recommendation(trees)["refit"]:
+            return None
+        cv = f"kfold:{AUTO_K}"
+    folds = make_folds(ds, cv, seed=seed)
+    start = time.perf_counter()
+    pointwise: dict[str, dict] = {}
+    for k, held_specs in enumerate(folds):
+        train = _subset(ds, held_specs, keep=False, label=f"{cv} fold {k}: training")
+        held = _subset(ds, held_specs, keep=True, label=f"{cv} fold {k}: held out")
+        _check_fold(train, held, k)
+        for name in names:
+            if progress is not None:
+                progress(
+                    f"fold {k + 1}/{len(folds)}: refitting {name} without {len(held_specs)} "
+                    "specimen(s)"
+                )
+            tree = calibrate(
+                train,
+                settings[name],
+                draws=draws,
+                tune=tune,
+                chains=chains,
+                seed=seed + k,
+                sampler=sampler,
+                progress=False,
+            )
+            for r in heldout_score(tree, held, nodes=nodes):
+                out = pointwise.setdefault(
+                    r["specimen"],
+                    {
+                        "specimen": r["specimen"],
+                        "material": r["material"],
+                        "construction": r["construction"],
+                        "fold": k,
+                        "n_tip": r["n_tip"],
+                        "n_brackets": r["n_brackets"],
+                        "collapse_law": {},
+                        "elpd": {},
+                        "elpd_tip": {},
+                        "elpd_collapse": {},
+                    },
+                )
+                out["collapse_law"][name] = r["collapse_law"]
+                for key in ("elpd", "elpd_tip", "elpd_collapse"):
+                    out[key][name] = r[key]
+    rows = [r for r in pointwise.values() if len(r["elpd"]) == 2]
+    result = summarize(rows, names, len(folds), cv)
+    result["folds"] = folds
+    result["refit_s"] = time.perf_counter() - start
+    result["refits"] = {"draws": draws, "tune": tune, "chains": chains, "sampler": sampler}
+    result["settings"] = {k: s.to_dict() for k, s in settings.items()}
+    return result
