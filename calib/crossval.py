@@ -37,10 +37,12 @@ brackets are scored jointly, since they share the tube.
 - Load law: log f_new = log collapse_factor_s + collapse_scatter_s z_f, wrinkle
   scale smoothmax(1, f_new), and P(bracket | f_new) = 1[lo < f_new <= hi] in
   moment fraction. The indicator is integrated exactly: Gauss-Legendre
-  (``nodes`` points) in the normal CDF between Phi(z_lo) and Phi(z_hi) (in the
-  upper tail, in the survival function), with total weight
-  Phi(z_hi) - Phi(z_lo). A specimen with several brackets has one f_new, inside
-  all of them (their intersection), as in the model.
+  (``factor_nodes`` points, 64) in the normal CDF between Phi(z_lo) and Phi(z_hi)
+  (in the upper tail, in the survival function), with total weight
+  Phi(z_hi) - Phi(z_lo). Near the hinge a straight tube's deflections move
+  steeply with its wrinkle scale: 16 nodes were off by up to 2 in log p on a
+  straight load sweep, 64 and 256 agreed to 2e-4. A specimen with several
+  brackets has one f_new, inside all of them (their intersection), as in the model.
 - Displacement law (threshold constructions): wrinkle scale 1, and each
   bracket has P = Phi-interval of log d_new ~ Normal(log displacement_threshold_s,
   spread_s) between the logs of that tube's modelled deflections at the held
@@ -100,6 +102,9 @@ __all__ = [
 CV_DEFAULTS = {"draws": 500, "tune": 500, "chains": 2}
 """Sampler settings of each refit unless given: modest, there are many refits."""
 NODES = 16
+FACTOR_NODES = 64  # Gauss-Legendre nodes in f_new: near the hinge a straight tube's
+# deflections move steeply with its wrinkle scale, and 16 nodes were off by up to 2 in
+# log p on a straight load sweep (64 and 256 agreed to 2e-4; see the tests)
 AUTO_K = 5  # ``--cv auto`` runs kfold:5 when PSIS-LOO is unreliable
 
 
@@ -297,7 +302,13 @@ def _group_draws(run, material, construction, max_draws, seed):
 
 
 def heldout_score(
-    run: xr.DataTree, heldout: xr.Dataset, *, nodes: int = NODES, max_draws=None, seed: int = 0
+    run: xr.DataTree,
+    heldout: xr.Dataset,
+    *,
+    nodes: int = NODES,
+    factor_nodes: int = FACTOR_NODES,
+    max_draws=None,
+    seed: int = 0,
 ) -> list[dict]:
     """Per-draw log score of each held-out specimen in ``heldout`` as a new tube of its group.
 
@@ -308,8 +319,9 @@ def heldout_score(
         theirs; the test uses a posterior made by hand).
     heldout : xarray.Dataset
         The held-out specimens' rows, as loaded.
-    nodes : int
-        Quadrature nodes per integrated variation (tube modulus; load-law collapse factor).
+    nodes, factor_nodes : int
+        Quadrature nodes in the tube's modulus (adaptive Gauss-Hermite) and in its
+        collapse factor under the load law (Gauss-Legendre in the CDF).
     max_draws, seed
         As in :func:`evertcal.calib.draws.posterior_parameters`.
 
@@ -322,8 +334,9 @@ def heldout_score(
         (deflections alone) and ``logp_collapse`` (brackets alone); ``elpd``,
         ``elpd_tip``, ``elpd_collapse`` are log mean_s exp of each.
     """
-    if not isinstance(nodes, int | np.integer) or isinstance(nodes, bool) or nodes < 2:
-        raise ValueError(f"nodes must be an integer >= 2, got {nodes!r}")
+    for label, value in (("nodes", nodes), ("factor_nodes", factor_nodes)):
+        if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < 2:
+            raise ValueError(f"{label} must be an integer >= 2, got {value!r}")
     data = prepare(heldout)
     settings = run_settings(run)
     law = settings.law
@@ -340,7 +353,7 @@ def heldout_score(
         if (m, c) not in cache:
             cache[m, c] = _group_draws(run, m, c, max_draws, seed)
         p = cache[m, c]
-        lp, lp_tip, lp_col = _specimen_logp(p, tip, t_rows, col, c_rows, law, nodes)
+        lp, lp_tip, lp_col = _specimen_logp(p, tip, t_rows, col, c_rows, law, (nodes, factor_nodes))
         n_draws = lp.size
         rows.append(
             {
@@ -364,6 +377,7 @@ def heldout_score(
 
 def _specimen_logp(p, tip, t_rows, col, c_rows, law, nodes):
     """Per-draw log p_s of one specimen: (joint, deflections alone, brackets alone)."""
+    nodes, f_nodes = nodes
     S = p["modulus"].size
     y = tip["y"][t_rows] if t_rows.size else np.zeros(0)
     m, tau, sigma = np.log(p["modulus"]), p["modulus_scatter"], p["sigma"]
@@ -375,13 +389,13 @@ def _specimen_logp(p, tip, t_rows, col, c_rows, law, nodes):
         if c_rows.size:
             lo = float(np.max(col["lo"][c_rows]))
             hi = float(np.min(col["hi"][c_rows]))
-        whole = _load_tip(p, tip, t_rows, y, law, nodes, 0.0, np.inf)
+        whole = _load_tip(p, tip, t_rows, y, law, nodes, f_nodes, 0.0, np.inf)
         if not lo < hi:  # brackets that do not overlap: no one tube has them all
             return np.full(S, -np.inf), whole, np.full(S, -np.inf)
         if not c_rows.size:
             return whole, whole, zeros
         log_pb = interval_logp_np(lo, hi, p["collapse_factor"], p["collapse_scatter"])
-        given = _load_tip(p, tip, t_rows, y, law, nodes, lo, hi)
+        given = _load_tip(p, tip, t_rows, y, law, nodes, f_nodes, lo, hi)
         return log_pb + given, whole, log_pb
     a = _unit_deflection(tip, t_rows, np.ones((S, 1)), law)
     if p["collapse_law"] != "displacement" or not c_rows.size:
@@ -404,7 +418,7 @@ def _specimen_logp(p, tip, t_rows, col, c_rows, law, nodes):
     return joint, alone, col_alone
 
 
-def _load_tip(p, tip, t_rows, y, law, nodes, lo, hi):
+def _load_tip(p, tip, t_rows, y, law, nodes, f_nodes, lo, hi):
     """Log E[prod_i N(y_i | .) | lo < f_new <= hi] of a load-law tube, per draw."""
     S = p["modulus"].size
     if not t_rows.size:
@@ -413,7 +427,7 @@ def _load_tip(p, tip, t_rows, y, law, nodes, lo, hi):
     with np.errstate(divide="ignore"):
         z_lo = (np.log(lo) - np.log(cf)) / scat
         z_hi = (np.log(hi) - np.log(cf)) / scat
-    z, w = _cdf_nodes(z_lo, z_hi, nodes)  # (S, nf), (nf,)
+    z, w = _cdf_nodes(z_lo, z_hi, f_nodes)  # (S, nf), (nf,)
     scale = smoothmax1(cf[:, None] * np.exp(scat[:, None] * z))
     a = _unit_deflection(tip, t_rows, scale[..., None], law)  # (S, nf, n)
     col = (slice(None), None)
@@ -525,11 +539,11 @@ def _as_settings(runs_or_settings, ds):
 
 def _check_fold(train: xr.Dataset, held: xr.Dataset, fold: int) -> None:
     have = (
-        set(train["material"].values.astype(str)),
-        set(train["construction"].values.astype(str)),
+        set(train["material"].values.astype(str).tolist()),
+        set(train["construction"].values.astype(str).tolist()),
     )
     for key, axis in (("material", 0), ("construction", 1)):
-        missing = sorted(set(held[key].values.astype(str)) - have[axis])
+        missing = sorted(set(held[key].values.astype(str).tolist()) - have[axis])
         if missing:
             raise ValueError(
                 f"fold {fold} leaves out every specimen of {key} {missing}: its refit has no "
@@ -597,6 +611,7 @@ def compare_cv(
     seed: int = 0,
     sampler: str = "nutpie",
     nodes: int = NODES,
+    factor_nodes: int = FACTOR_NODES,
     progress=None,
 ) -> dict:
     """Exact grouped cross-validation of two runs (or settings) by refitting each fold.
@@ -614,8 +629,9 @@ def compare_cv(
         (:func:`cv_recommendation`), and otherwise returns None.
     draws, tune, chains, seed, sampler
         Of each refit (:func:`evertcal.calib.fit.calibrate`); fold k uses ``seed + k``.
-    nodes : int
-        Quadrature nodes per integrated tube variation.
+    nodes, factor_nodes : int
+        Quadrature nodes in the tube's modulus and collapse factor
+        (:func:`heldout_score`).
     progress : callable, optional
         Called with a line of text before each refit.
 
@@ -641,10 +657,13 @@ def compare_cv(
     folds = make_folds(ds, cv, seed=seed)
     start = time.perf_counter()
     pointwise: dict[str, dict] = {}
-    for k, held_specs in enumerate(folds):
+    splits = []
+    for k, held_specs in enumerate(folds):  # every fold checked before the first refit
         train = _subset(ds, held_specs, keep=False, label=f"{cv} fold {k}: training")
         held = _subset(ds, held_specs, keep=True, label=f"{cv} fold {k}: held out")
         _check_fold(train, held, k)
+        splits.append((train, held))
+    for k, ((train, held), held_specs) in enumerate(zip(splits, folds, strict=True)):
         for name in names:
             if progress is not None:
                 progress(
@@ -661,7 +680,7 @@ def compare_cv(
                 sampler=sampler,
                 progress=False,
             )
-            for r in heldout_score(tree, held, nodes=nodes):
+            for r in heldout_score(tree, held, nodes=nodes, factor_nodes=factor_nodes):
                 out = pointwise.setdefault(
                     r["specimen"],
                     {
