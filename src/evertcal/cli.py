@@ -37,6 +37,16 @@ def _quantity(kind: str, name: str):
     return convert
 
 
+def _cv_choice(text: str) -> str:
+    from evertcal.calib.crossval import parse_cv  # only when --cv is given
+
+    try:
+        parse_cv(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
+
+
 def _add_beam_args(p: argparse.ArgumentParser, modulus: bool = True) -> None:
     p.add_argument(
         "--load", type=_quantity("force", "--load"), required=True, help="e.g. 0.155N or 15.8g"
@@ -346,6 +356,7 @@ def _cmd_compare(args) -> int:
         from evertcal.calib.comparison import compare_by_group
 
         result["by_group"] = compare_by_group(runs)
+    _compare_cv(args, runs, result)
     if args.json:
         print(dumps(result))
         return 0
@@ -371,7 +382,51 @@ def _cmd_compare(args) -> int:
                 f"  {r['material']:6} {r['construction']:9} n={r['n']:3d}  "
                 f"{r['diff']:+8.2f} +- {r['se']:5.2f}  -> {r['better'] or 'undecided'}{flag}"
             )
+    _print_cv(result)
     return 0
+
+
+def _compare_cv(args, runs, result) -> None:
+    """PSIS-LOO's reliability, and with ``--cv`` the grouped refits (calib.crossval).
+
+    Adds ``loo_reliability`` (per run) and ``cv`` (the refits' table, or None) to
+    ``result``. ``--cv auto`` refits only when a run's Pareto k is above ArviZ's
+    threshold. Refit progress goes to stderr.
+    """
+    from evertcal.calib import crossval
+
+    rec = crossval.cv_recommendation(runs)
+    result["loo_reliability"] = rec["reliability"]
+    result["cv"] = None
+    if args.cv is None:
+        return
+    kw = {k: getattr(args, k) for k in ("draws", "tune", "chains") if getattr(args, k) is not None}
+
+    def progress(text):
+        print(f"      {text}", file=sys.stderr, flush=True)
+
+    result["cv"] = crossval.compare_cv(runs, cv=args.cv, seed=args.seed, progress=progress, **kw)
+
+
+def _print_cv(result) -> None:
+    for name, r in result.get("loo_reliability", {}).items():
+        if not r["reliable"]:
+            print(f"\nWARNING ({name}): {r['message']}")
+    cvr = result.get("cv")
+    if cvr is None:
+        return
+    a, b = cvr["names"]
+    print(
+        f"\ngrouped cross-validation ({cvr['cv']}, {cvr['n_folds']} folds; held-out specimens "
+        f"scored as new tubes; {a} minus {b}, positive favours {a}):"
+    )
+    for r in [{"material": "total", "construction": "", **cvr["total"]}, *cvr["by_group"]]:
+        verdict = (r["better"] or "undecided") + ("" if r["decisive"] else " (not decisive)")
+        print(
+            f"  {r['material']:6} {r['construction']:9} n={r['n_specimens']:3d}  "
+            f"elpd {r['elpd'][a]:9.2f} {r['elpd'][b]:9.2f}  "
+            f"{r['diff']:+8.2f} +- {r['se']:5.2f}  -> {verdict}"
+        )
 
 
 def _cmd_demo(args) -> int:
@@ -524,6 +579,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("compare", help="LOO comparison of collapse laws between runs")
     p.add_argument("runs", nargs="+", help="two or more run files")
     p.add_argument("--json", action="store_true")
+    p.add_argument(
+        "--cv",
+        type=_cv_choice,
+        help="also compare by exact grouped cross-validation, refitting without whole "
+        "specimens: specimen (leave one out), kfold:K (stratified), or auto (kfold:5 when "
+        "PSIS-LOO's Pareto k is above ArviZ's threshold)",
+    )
+    p.add_argument("--draws", type=int, help="draws per chain of each refit (default 500)")
+    p.add_argument("--tune", type=int, help="warm-up steps of each refit (default 500)")
+    p.add_argument("--chains", type=int, help="chains of each refit (default 2)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the folds and refits")
     p.set_defaults(func=_cmd_compare)
 
     p = sub.add_parser("demo", help="the main job on the bundled defaults, with its report")
