@@ -74,7 +74,7 @@ def test_compare_cv_kfold_2_end_to_end(tmp_path, capsys):
     frame = pd.read_csv(default_path())
     data = tmp_path / "small.csv"
     frame[frame["scene"] == "load_sweep"].to_csv(data, index=False)
-    short = ["--draws", "150", "--tune", "150", "--chains", "1"]
+    short = ["--draws", "100", "--tune", "150", "--chains", "2"]
     runs = []
     for law in ("load", "displacement"):
         out = tmp_path / f"{law}.nc"
@@ -96,7 +96,7 @@ def test_compare_cv_kfold_2_end_to_end(tmp_path, capsys):
             "displacement",
         ]
     )
-    assert cvr["refits"] == {"draws": 150, "tune": 150, "chains": 1, "sampler": "nutpie"}
+    assert cvr["refits"] == {"draws": 100, "tune": 150, "chains": 2, "sampler": "nutpie"}
     assert sorted(s for f in cvr["folds"] for s in f) == sorted(
         frame.loc[frame["scene"] == "load_sweep", "specimen"].unique()
     )
