@@ -626,7 +626,8 @@ def compare_cv(
     cv : str
         ``"specimen"`` (leave one specimen out) or ``"kfold:K"`` (see :func:`make_folds`);
         ``"auto"`` refits with kfold:5 only when a run's PSIS-LOO is unreliable
-        (:func:`cv_recommendation`), and otherwise returns None.
+        (:func:`cv_recommendation`), and otherwise returns None (given Settings,
+        there is no PSIS-LOO to judge: it refits).
     draws, tune, chains, seed, sampler
         Of each refit (:func:`evertcal.calib.fit.calibrate`); fold k uses ``seed + k``.
     nodes, factor_nodes : int
