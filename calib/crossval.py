@@ -348,8 +348,8 @@ def heldout_score(
         c_rows = np.flatnonzero(col["spec"] == i) if col else np.zeros(0, int)
         if not t_rows.size and not c_rows.size:
             continue
-        m = data.materials[data.spec_material[i]]
-        c = data.constructions[data.spec_construction[i]]
+        m = str(data.materials[data.spec_material[i]])
+        c = str(data.constructions[data.spec_construction[i]])
         if (m, c) not in cache:
             cache[m, c] = _group_draws(run, m, c, max_draws, seed)
         p = cache[m, c]
@@ -576,8 +576,12 @@ def summarize(pointwise: list[dict], names: list[str], n_folds: int, cv: str) ->
         eb = np.array([r["elpd"][b] for r in sel])
         diff, se = _paired(ea, eb)
         better, decisive = _verdict(names, diff, se)
+        laws = [r.get("collapse_law", {}) for r in sel]
         return {
             "n_specimens": len(sel),
+            # the runs treat these tubes alike: a difference is then the refits' Monte
+            # Carlo noise and what the shared parameters learn from the other groups
+            "same_law": bool(laws) and all(len(set(v.values())) == 1 for v in laws if v),
             "elpd": {a: float(ea.sum()), b: float(eb.sum())},
             "diff": diff,
             "se": se,
@@ -642,7 +646,10 @@ def compare_cv(
         ``cv``, ``names``, ``n_folds``, ``folds`` (held-out specimens), ``total`` and
         ``by_group`` (per material x construction: ``n_specimens``, ``elpd`` per run,
         ``diff`` = first minus second, its paired ``se`` over held-out specimens,
-        ``better`` and ``decisive`` = |diff| > 2 se), ``pointwise`` (per held-out
+        ``better`` and ``decisive`` = |diff| > 2 se, ``same_law``: both runs apply the
+        same collapse law to these tubes, so a difference, decisive or not, is the refits'
+        Monte Carlo noise and the shared parameters, not the law; the se over specimens
+        does not include the refits' Monte Carlo error), ``pointwise`` (per held-out
         specimen: group, fold, ``n_tip``, ``n_brackets``, ``elpd``, ``elpd_tip``,
         ``elpd_collapse`` per run), ``refit_s`` (wall time of the refits) and
         ``settings`` of the refits. None for ``"auto"`` when PSIS-LOO is reliable.

@@ -422,6 +422,8 @@ def _print_cv(result) -> None:
     )
     for r in [{"material": "total", "construction": "", **cvr["total"]}, *cvr["by_group"]]:
         verdict = (r["better"] or "undecided") + ("" if r["decisive"] else " (not decisive)")
+        if r["same_law"]:
+            verdict += " [same law in both runs]"
         print(
             f"  {r['material']:6} {r['construction']:9} n={r['n_specimens']:3d}  "
             f"elpd {r['elpd'][a]:9.2f} {r['elpd'][b]:9.2f}  "

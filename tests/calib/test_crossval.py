@@ -284,6 +284,9 @@ def test_summarize_pairs_specimens_and_calls_decisive_differences():
     assert e["better"] == "x" and e["decisive"]
     assert s["diff"] == pytest.approx(0.0) and s["better"] is None and not s["decisive"]
     assert out["total"]["n_specimens"] == 9 and out["n_folds"] == 3
+    assert e["same_law"]  # no collapse_law recorded: nothing tells them apart
+    rows[0]["collapse_law"] = {"x": "load", "y": "displacement"}
+    assert not cv.summarize(rows, ["x", "y"], 3, "kfold:3")["by_group"][0]["same_law"]
 
 
 # --- PSIS-LOO reliability ------------------------------------------------------------

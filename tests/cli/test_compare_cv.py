@@ -112,3 +112,28 @@ def test_compare_cv_kfold_2_end_to_end(tmp_path, capsys):
         law = "displacement" if r["construction"] == "everted" else "load"
         assert r["collapse_law"] == {"load": "load", "displacement": law}
     assert set(doc["loo_reliability"]) == {"load", "displacement"}
+    same = {r["construction"]: r["same_law"] for r in cvr["by_group"]}
+    assert same == {"everted": False, "straight": True}
+
+
+def test_the_cv_table_in_text(capsys):
+    from evertcal.calib.crossval import summarize
+
+    from evertcal.cli import _print_cv
+
+    rows = [
+        {
+            "material": "LDPE",
+            "construction": c,
+            "elpd": {"load": 1.0 + 0.1 * i, "displacement": 0.0},
+            "collapse_law": {"load": "load", "displacement": law},
+        }
+        for c, law in (("everted", "displacement"), ("straight", "load"))
+        for i in range(3)
+    ]
+    table = summarize(rows, ["load", "displacement"], 3, "kfold:3")
+    _print_cv({"loo_reliability": {}, "cv": table})
+    out = capsys.readouterr().out
+    assert "grouped cross-validation (kfold:3, 3 folds" in out
+    assert "LDPE   everted   n=  3" in out and "-> load" in out
+    assert out.count("[same law in both runs]") == 1
