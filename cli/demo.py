@@ -30,7 +30,7 @@ def register(sub) -> None:
 
 def _cmd_demo(args) -> int:
     from ..bench import forward as bench_forward
-    from ..calib import adequacy, fit
+    from ..calib import adequacy, crossval, fit
     from ..calib.model import COLLAPSE_LAWS, Settings
     from ..datasets import default_truth, load_default
     from ..reports import forward_report
@@ -78,6 +78,16 @@ def _cmd_demo(args) -> int:
         + ("clear" if clear else "within 2 standard errors, not a clear preference")
         + f"; max Pareto k {max(comparison['pareto_k_max'].values()):.2f})"
     )
+    # PSIS-LOO is an approximation: say when it is unreliable, and how to check by refitting
+    rec = crossval.cv_recommendation(runs)
+    for message in rec["messages"]:
+        note(f"WARNING: PSIS-LOO unreliable for {message}")
+    if rec["refit"]:
+        note(
+            "no verdict rests on that approximation: the exact grouped refits are "
+            f"`evertcal compare {out / 'run_load.nc'} {out / 'run_displacement.nc'} --cv kfold:5` "
+            "(about ten minutes on two cores)"
+        )
     # the verdict is about synthetic data: say which law its generator used per group
     laws = {
         f"{m} {c}": spec["law"]

@@ -29,6 +29,11 @@ def test_demo_runs_its_five_stages_and_writes_the_report(
     for i in range(1, 6):
         assert f"[{i}/5]" in captured.err
     assert "within 2 standard errors" in captured.err or "clear;" in captured.err
+    # the verdict is said to be on synthetic data that encode the seed's claim
+    assert "encodes the seed's claim, a displacement law, for LDPE everted" in captured.err
+    # the short runs' PSIS-LOO has Pareto k far above ArviZ's threshold: the demo says so
+    # and names the exact refits
+    assert "PSIS-LOO unreliable" in captured.err and "--cv kfold:5" in captured.err
     assert (out / "index.html").is_file()
     assert {p.name for p in out.glob("run_*.nc")} == {"run_load.nc", "run_displacement.nc"}
     assert captured.out.rstrip().endswith(f"report written to {(out / 'index.html').resolve()}")
