@@ -538,3 +538,48 @@ def test_ci_size_sbc_passes(law, workers):
     for q in res["quantities"]:
         assert len(res["ranks"][q]) == 20
         assert all(0 <= r <= sbc.N_RANKED_DRAWS for r in res["ranks"][q])
+
+
+def _ranks(rng, n_rep, sd_ratio, n_draws=sbc.N_RANKED_DRAWS):
+    # a posterior N(m, (sd_ratio s)^2) reported for a truth drawn from N(m, s^2): the truth's
+    # rank among n_draws posterior draws is Binomial(n_draws, Phi(z / sd_ratio)), z ~ N(0, 1)
+    from scipy import stats as st
+
+    z = rng.standard_normal(n_rep)
+    return rng.binomial(n_draws, st.norm.cdf(z / sd_ratio))
+
+
+def test_the_ci_size_checks_catch_a_posterior_with_its_sd_halved():
+    # the CI-size run ranks 20 replications per law; a posterior half as wide as it should
+    # be must fail there (power), and a calibrated one must pass about 95 % of the time
+    rng = np.random.default_rng(2026)
+    n_rep, trials = 20, 200
+    ecdf_reject = {1.0: 0, 0.5: 0}
+    cover_reject = {1.0: 0, 0.5: 0}
+    for ratio in (1.0, 0.5):
+        for _ in range(trials):
+            r = _ranks(rng, n_rep, ratio)
+            ecdf_reject[ratio] += sbc.uniformity_test(r, n_null=2000)["p_value"] < 0.05
+            c90 = sbc.coverage(r)[1]
+            cover_reject[ratio] += c90["p_value"] < 0.05
+    # size: at most 5 % plus three binomial sds over 200 trials
+    size_max = 0.05 + 3 * np.sqrt(0.05 * 0.95 / trials)
+    assert ecdf_reject[1.0] / trials < size_max
+    assert cover_reject[1.0] / trials < size_max
+    # power against sd halved. The 90 % interval (the middle w = 90 of 100 ranks) then holds
+    # the truth with probability q = P(Phi(2 z) in [0.05, 0.95)) ~ P(|z| < 0.82) = 0.59; the
+    # exact binomial test's power at n = 20 follows from that (computed here, about 0.96)
+    w, n_ranks = 90, sbc.N_RANKED_DRAWS + 1
+    lo = (n_ranks - w) // 2
+    q = stats.norm.cdf(stats.norm.ppf((lo + w) / n_ranks) / 2) - stats.norm.cdf(
+        stats.norm.ppf(lo / n_ranks) / 2
+    )
+    ks = np.arange(n_rep + 1)
+    rejects = np.array([stats.binomtest(int(k), n_rep, w / n_ranks).pvalue < 0.05 for k in ks])
+    power = float(stats.binom.pmf(ks, n_rep, q)[rejects].sum())
+    assert power > 0.9
+    sd = np.sqrt(power * (1 - power) / trials)
+    assert abs(cover_reject[0.5] / trials - power) < 4 * sd + 0.02  # 0.02: q's rank rounding
+    # the ECDF test spreads its power over every rank; at 20 replications it rejects about
+    # 70 % of such runs (measured), so it is only asked to reject most of them
+    assert ecdf_reject[0.5] / trials > 0.5
