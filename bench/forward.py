@@ -5,7 +5,9 @@ in the same process (machine drift cancels):
 
 * ``fast`` against ``ode`` (the seed's ode45 route) per evaluation;
 * ``fast`` over 1e6 wrinkled configurations against ``np.exp`` over 1e6 values;
-* ``load_from_tip_deflection`` against ``tip_deflection`` over 1e6 configurations.
+* ``load_from_tip_deflection`` against ``tip_deflection`` over 1e6 configurations;
+* ``tip_deflection`` with self-weight (``weight_per_length > 0``) against the
+  w = 0 fast path over 1e6 wrinkled configurations (issue 11: at most 5x).
 
 Errors are relative to a 60-digit mpmath reference at a fixed sample of xi_L
 (``bench/data/forward_reference.json``, made by ``tools/make_reference.py``).
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from importlib import resources
 
@@ -24,7 +27,7 @@ from .. import forward
 from ..forward import solvers, universal
 from ..reports.seed_maxima import seed_conditions, seed_maxima
 
-__all__ = ["SEED", "TARGETS", "run", "stability_checks"]
+__all__ = ["SEED", "TARGETS", "run", "stability_checks", "weight_ratios"]
 
 # The seed's conditions, from evertcal.datasets (the seed table), in SI units.
 SEED = seed_conditions()
@@ -33,6 +36,7 @@ TARGETS = {
     "fast_vs_ode_speedup_min": 1e4,
     "fast_vs_exp_ratio_max": 20.0,
     "inverse_vs_forward_ratio_max": 10.0,
+    "weighted_vs_weightless_ratio_max": 5.0,
 }
 
 
@@ -159,6 +163,66 @@ def ratios(quick: bool = False) -> dict:
     }
 
 
+def _weight_configs(n: int, seed: int = 11):
+    """Wrinkled configurations: root moment 0.5-0.999 of pi p R^3, weight's share 0-60 %.
+
+    Returns (Q without weight, Q with weight, w, L, p, R, t, E): the weightless and the
+    weighted cases have the same root moments, so both are wrinkled alike.
+    """
+    rng = np.random.default_rng(seed)
+    L = rng.uniform(0.1, 0.6, n)
+    p = rng.uniform(5e3, 3e4, n)
+    R = rng.uniform(0.005, 0.02, n)
+    t = rng.uniform(2e-5, 1e-4, n)
+    E = rng.uniform(1e8, 1e9, n)
+    moment = np.pi * p * R**3 * rng.uniform(0.5, 0.999, n)
+    share = rng.uniform(0.0, 0.6, n)
+    w = 2.0 * share * moment / L**2
+    return moment / L, (1.0 - share) * moment / L, w, L, p, R, t, E
+
+
+def weight_ratios(quick: bool = False, repeat: int = 7, n: int | None = None) -> dict:
+    """Self-weight against the w = 0 fast path, over the same wrinkled configurations.
+
+    Each call is timed best of ``repeat``, the calls interleaved so that a load spike
+    hits them alike; the 1-minute load average before and after is recorded with them.
+    ``n`` configurations (default 10^6, or 10^5 with ``quick``).
+    """
+    n = n or (10**5 if quick else 10**6)
+    Q0, Q, w, L, p, R, t, E = _weight_configs(n)
+    s = slice(10)
+    forward.tip_deflection(Q0[s], L[s], p[s], R[s], t[s], E[s])  # compile, if any
+    forward.tip_deflection(Q[s], L[s], p[s], R[s], t[s], E[s], weight_per_length=w[s])
+    forward.tip_slope(Q[s], L[s], p[s], R[s], t[s], E[s], weight_per_length=w[s])
+    calls = {
+        "weightless": lambda: forward.tip_deflection(Q0, L, p, R, t, E),
+        "weighted": lambda: forward.tip_deflection(Q, L, p, R, t, E, weight_per_length=w),
+        "weighted_total": lambda: forward.tip_deflection(
+            Q, L, p, R, t, E, weight_per_length=w, relative_to_unloaded=False
+        ),
+        "weighted_slope": lambda: forward.tip_slope(Q, L, p, R, t, E, weight_per_length=w),
+    }
+    load_start = os.getloadavg()
+    best = dict.fromkeys(calls, math.inf)
+    for _ in range(repeat):
+        for name, call in calls.items():
+            t0 = time.perf_counter()
+            call()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return {
+        "n": n,
+        "repeat": repeat,
+        "numba": universal._numba is not None,
+        **{f"{k}_seconds": v for k, v in best.items()},
+        "weighted_vs_weightless_ratio": best["weighted"] / best["weightless"],
+        "weighted_total_vs_weightless_ratio": best["weighted_total"] / best["weightless"],
+        "weighted_slope_vs_weightless_ratio": best["weighted_slope"] / best["weightless"],
+        "cpus": os.cpu_count(),
+        "loadavg_start": round(load_start[0], 2),
+        "loadavg_end": round(os.getloadavg()[0], 2),
+    }
+
+
 def stability_checks() -> list[dict]:
     """Stiff and extreme cases; each row says what was checked and whether it held."""
     s = SEED
@@ -212,10 +276,13 @@ def run(quick: bool = False, progress=print) -> dict:
     acc = accuracy_rows(quick)
     progress("forward benchmark: speed ratios ...")
     rat = ratios(quick)
+    progress("forward benchmark: self-weight against the weightless path ...")
+    weight = weight_ratios(quick)
     progress("forward benchmark: seed maxima and stability checks ...")
     return {
         "accuracy": acc,
         "ratios": rat,
+        "weight": weight,
         "targets": TARGETS,
         "error_curve": error_curve(),
         "seed_maxima": seed_maxima(),

@@ -149,6 +149,29 @@ def _print_calibrate_bench(results: dict) -> None:
     )
 
 
+def _print_weight_bench(w: dict, targets: dict) -> None:
+    """The self-weight rows: each a ratio against the w = 0 path timed in the same run."""
+    target = targets.get("weighted_vs_weightless_ratio_max", 5.0)
+    ratio = w["weighted_vs_weightless_ratio"]
+    print(
+        f"\nself-weight, {w['n']:.0e} wrinkled configurations, against tip_deflection with "
+        f"w = 0 ({w['weightless_seconds'] * 1e3:.1f} ms, {'numba' if w['numba'] else 'numpy'}; "
+        f"load average {w['loadavg_start']:.2f} to {w['loadavg_end']:.2f} on {w['cpus']} CPUs):"
+    )
+    print(
+        f"{'weighted tip deflection':24} {ratio:10.3g}  target <= {target:g}  "
+        f"{'pass' if ratio <= target else 'FAIL'}  ({w['weighted_seconds'] * 1e3:.1f} ms)"
+    )
+    for label, key in (
+        ("... total, not relative", "weighted_total"),
+        ("weighted tip slope", "weighted_slope"),
+    ):
+        print(
+            f"{label:24} {w[f'{key}_vs_weightless_ratio']:10.3g}  "
+            f"{'':21}({w[f'{key}_seconds'] * 1e3:.1f} ms)"
+        )
+
+
 def _print_forward_bench(results: dict) -> None:
     print(f"{'method':7} {'law':9} {'max rel err':>12} {'median':>10} {'s/eval':>10} {'fail':>5}")
     for r in results["accuracy"]:
@@ -171,6 +194,8 @@ def _print_forward_bench(results: dict) -> None:
     for name, val, op, target in checks:
         ok = val >= target if op == ">=" else val <= target
         print(f"{name:24} {val:10.3g}  target {op} {target:g}  {'pass' if ok else 'FAIL'}")
+    if "weight" in results:
+        _print_weight_bench(results["weight"], t)
     print()
     for s in results["seed_maxima"]:
         print(

@@ -112,6 +112,19 @@ def forward_section(results: dict, img_prefix: str = "") -> list[tuple[str, str]
             _pf(r["inverse_vs_forward_ratio"] <= t["inverse_vs_forward_ratio_max"]),
         ],
     ]
+    w = results.get("weight")  # absent from benchmarks saved before the self-weight path
+    if w is not None:
+        target = t.get("weighted_vs_weightless_ratio_max", 5.0)
+        ratio = w["weighted_vs_weightless_ratio"]
+        ratio_rows.append(
+            [
+                f"tip_deflection with self-weight / with w = 0, over {w['n']:.0e} wrinkled "
+                "configurations",
+                f"{ratio:.2f}",
+                f"<= {target:g}",
+                _pf(ratio <= target),
+            ]
+        )
     ratios = table(["ratio (same run)", "measured", "target", ""], ratio_rows)
     ratios += (
         f'<p class="note">np.exp over {r["n"]:.0e} values took {r["exp_seconds"] * 1e3:.2f} ms; '
@@ -119,6 +132,16 @@ def forward_section(results: dict, img_prefix: str = "") -> list[tuple[str, str]
         f"{r['inverse_seconds'] * 1e3:.2f} ms (max round-trip error "
         f"{r['inverse_max_rel_roundtrip']:.1e}); compiled kernels: {r['numba']}.</p>"
     )
+    if w is not None:
+        ratios += (
+            f'<p class="note">Self-weight: tip_deflection with w = 0 took '
+            f"{w['weightless_seconds'] * 1e3:.2f} ms over {w['n']:.0e} configurations, with "
+            f"w &gt; 0 {w['weighted_seconds'] * 1e3:.2f} ms (measured from the sagging state; "
+            f"the total, {w['weighted_total_seconds'] * 1e3:.2f} ms; the tip slope, "
+            f"{w['weighted_slope_seconds'] * 1e3:.2f} ms), the same root moments in both; "
+            f"load average {w['loadavg_start']:.2f} to {w['loadavg_end']:.2f} on "
+            f"{w['cpus']} CPUs.</p>"
+        )
     seed = table(
         ["scene", "at", "seed (m)", "eq. 1, comer (m)", "eqs. 8-9 (m)", "eqs. 8-9 vs seed"],
         [
