@@ -1,7 +1,11 @@
 """``evertcal forward``: one configuration through the forward model.
 
 Prints the tip deflection, slope and angle, the root stress, the collapse load and
-the collapse margin (``--json``: SI units).
+the collapse margin (``--json``: SI units). With ``--weight-per-length`` every one
+of them includes the tube's self-weight w: the moment is Q x + w x^2 / 2, the tip
+deflection and slope are measured from the unloaded tube, already sagging under its
+weight (the sag itself is printed beside them), and the collapse load is what the tip
+can still carry, pi p R^3 / L - w L / 2.
 """
 
 from __future__ import annotations
@@ -9,7 +13,7 @@ from __future__ import annotations
 import math
 
 from ..jsonout import dumps
-from .args import CURVATURE_LAWS, add_beam_args, add_choice, add_json
+from .args import CURVATURE_LAWS, add_beam_args, add_choice, add_json, quantity
 
 __all__ = ["register"]
 
@@ -18,6 +22,14 @@ def register(sub) -> None:
     """Add the ``forward`` subparser to ``sub``."""
     p = sub.add_parser("forward", help="tip deflection, slope, root stress and collapse margin")
     add_beam_args(p)
+    p.add_argument(
+        "--weight-per-length",
+        type=quantity("force per length", "--weight-per-length"),
+        default=0.0,
+        help="self-weight of the tube and what it carries (an everted tube's tail), "
+        "e.g. 0.07N/m, or a mass per length such as 7.5g/m (its weight under standard "
+        "gravity); default 0, the weightless tube",
+    )
     add_choice(p, "--law", choices=CURVATURE_LAWS, metavar="LAW", default="comer")
     add_json(p)
     p.set_defaults(func=_cmd_forward)
@@ -26,13 +38,17 @@ def register(sub) -> None:
 def _cmd_forward(args) -> int:
     from .. import forward as fw
 
+    w = args.weight_per_length
+    weight = {"weight_per_length": w}
     beam = (args.load, args.length, args.pressure, args.radius, args.thickness)
-    y = float(fw.tip_deflection(*beam, args.modulus, law=args.law))
-    slope = float(fw.tip_slope(*beam, args.modulus, law=args.law))
-    stress = float(fw.root_stress(*beam))
-    qmax = float(fw.collapse_load(args.length, args.pressure, args.radius))
-    margin = float(fw.collapse_margin(args.load, args.length, args.pressure, args.radius))
+    y = float(fw.tip_deflection(*beam, args.modulus, law=args.law, **weight))
+    slope = float(fw.tip_slope(*beam, args.modulus, law=args.law, **weight))
+    stress = float(fw.root_stress(*beam, **weight))
+    qmax = float(fw.collapse_load(args.length, args.pressure, args.radius, **weight))
+    margin = float(fw.collapse_margin(*beam[:4], **weight))
+    sag = float(fw.self_weight_tip_deflection(w, *beam[1:], args.modulus, law=args.law))
     out = {
+        # measured from the unloaded tube, which sags under its own weight when w > 0
         "tip_deflection": {"value": y, "unit": "m"},
         # dy/dx at the tip, and its angle arctan(dy/dx) (pi/2 for an infinite slope)
         "tip_slope": {"value": slope, "unit": "1"},
@@ -40,6 +56,10 @@ def _cmd_forward(args) -> int:
         "root_stress": {"value": stress, "unit": "Pa"},
         "collapse_load": {"value": qmax, "unit": "N"},
         "collapse_margin": {"value": margin, "unit": "1"},
+        "weight_per_length": {"value": w, "unit": "N/m"},
+        # the unloaded tube's tip sag under its own weight, y(0, w); 0 without weight
+        "self_weight_sag": {"value": sag, "unit": "m"},
+        "measured_from": "unloaded, sagging" if w > 0 else "unloaded, straight",
         "law": args.law,
         "collapsed": bool(margin <= 0),
     }
@@ -47,12 +67,31 @@ def _cmd_forward(args) -> int:
         print(dumps(out))
         return 0
     print(f"law              {args.law}")
+    if w > 0 and math.isinf(sag):
+        print(f"self-weight      {w:.4g} N/m: more than the unloaded tube can carry")
+    elif w > 0:
+        print(
+            f"self-weight      {w:.4g} N/m: the unloaded tube sags {sag * 1e3:.4g} mm at the "
+            "tip; deflection and slope below are measured from that sagging state"
+        )
+    else:
+        print("self-weight      neglected (--weight-per-length to include it)")
     if margin <= 0:
-        print(f"COLLAPSED: the load exceeds Q_max = {qmax:.4g} N by {-100 * margin:.1f} %")
+        if qmax <= 0:
+            own = 0.5 * w * args.length**2 / (math.pi * args.pressure * args.radius**3)
+            print(
+                "COLLAPSED under its own weight: its root moment w L^2 / 2 exceeds "
+                f"pi p R^3 by {100 * (own - 1):.1f} %"
+            )
+        else:
+            print(f"COLLAPSED: the load exceeds Q_max = {qmax:.4g} N by {-100 * margin:.1f} %")
     print(f"tip deflection   {y * 1e3:.4g} mm")
     # the slope is dy/dx; its angle is arctan of it (90 deg for an infinite slope)
     print(f"tip slope        {slope:.4g} (angle {math.degrees(math.atan(slope)):.3g} deg)")
     print(f"root stress      {stress / 1e6:.4g} MPa")
-    print(f"collapse load    {qmax:.4g} N (Q_max = pi p R^3 / L)")
+    if w > 0:
+        print(f"collapse load    {qmax:.4g} N (Q_max = pi p R^3 / L - w L / 2)")
+    else:
+        print(f"collapse load    {qmax:.4g} N (Q_max = pi p R^3 / L)")
     print(f"margin           {100 * margin:.2f} % of the collapse moment in reserve")
     return 0

@@ -6,7 +6,9 @@ The data loader's column units and these strings share one registry
 Values such as ``"10.34kPa"`` or ``"12.7 mm"`` become floats in SI units. A
 quantity of the wrong kind (a length in kPa) is a clear error. Masses are
 accepted where a force is asked for, as weights under standard gravity, since
-tip loads are often given as hung masses ("15.8 g").
+tip loads are often given as hung masses ("15.8 g"). Likewise a mass per length
+(``"7.5g/m"``) is accepted for a force per length (a tube's self-weight), as its
+weight under standard gravity.
 """
 
 from __future__ import annotations
@@ -20,7 +22,10 @@ KINDS = {
     "force": ("[force]", "N", "0.155N"),
     "length": ("[length]", "m", "0.357m"),
     "pressure": ("[pressure]", "Pa", "10.34kPa"),
+    "force per length": ("[force] / [length]", "N/m", "0.07N/m"),
 }
+# kind -> the mass-based dimensionality read as a weight under standard gravity
+_WEIGHT_OF = {"force": "[mass]", "force per length": "[mass] / [length]"}
 # as the data loader says it (evertcal.datasets.schema)
 _MIL_HINT = " (pint reads 'mil' as a milliradian; use 'thou')"
 
@@ -38,9 +43,9 @@ def parse(text: str, kind: str, name: str) -> float:
     ----------
     text : str
         A number with a unit, e.g. ``"0.155N"``, ``"15.8 g"``, ``"10.34kPa"``.
-    kind : {"force", "length", "pressure"}
-        What the quantity must be. A mass is accepted for a force (weight under
-        standard gravity).
+    kind : {"force", "length", "pressure", "force per length"}
+        What the quantity must be. A mass is accepted for a force, and a mass per
+        length for a force per length (weight under standard gravity).
     name : str
         The option name, for error messages.
 
@@ -66,7 +71,7 @@ def parse(text: str, kind: str, name: str) -> float:
         angle = q.check("[]") and str(q.units) != "dimensionless"
         if q.dimensionless and not angle:
             raise ValueError(f"{name}: {text!r} has no unit; give one, e.g. {example}")
-        if kind == "force" and q.check("[mass]"):
+        if kind in _WEIGHT_OF and q.check(_WEIGHT_OF[kind]):
             q = q * ureg.standard_gravity
         if not q.check(dim):
             hint = _MIL_HINT if "mil" in {u for u, _ in q.unit_items()} else ""
