@@ -33,11 +33,13 @@ from .errors import DataError, DataWarning, Problem
 from .schema import (
     CONSTRUCTIONS,
     IDENTITY_COLUMNS,
+    LAYERS,
     MATERIAL_QUANTITIES,
     PASSTHROUGH_COLUMNS,
     PLAUSIBLE_PRESSURE,
     QUANTITIES,
     SCENES,
+    STANDARD_GRAVITY,
     Quantity,
     si_factor,
     split_column,
@@ -537,6 +539,49 @@ def _pressure_warning(table, values, units) -> str | None:
     )
 
 
+def _self_weight(table, ident, values, missing, mats, notes):
+    """Per-row self-weight w in N/m, and how it was found (schema docstring, "Self-weight").
+
+    The row's own value, else the material's areal density x g0 x 2 pi R x layers, else 0.
+    """
+    n = len(table.records)
+    given = ~missing["weight_per_length"]
+    w = np.where(given, values["weight_per_length"], 0.0)
+    from_density = np.zeros(n, dtype=bool)
+    if mats is not None and "areal_density" in mats:
+        density = dict(
+            zip(
+                mats["material"].values.tolist(),
+                mats["areal_density"].values.tolist(),
+                strict=True,
+            )
+        )
+        rho = np.array([density.get(m, np.nan) for m in ident["material"]], dtype=np.float64)
+        layers = np.array([LAYERS.get(c, 0) for c in ident["construction"]], dtype=np.float64)
+        from_density = ~given & np.isfinite(rho)
+        circumference = 2.0 * np.pi * values["radius"]
+        w = np.where(from_density, rho * STANDARD_GRAVITY * circumference * layers, w)
+    neglected = ~given & ~from_density
+    used = [
+        label
+        for label, mask in (("given per row", given), ("from areal density", from_density))
+        if mask.any()
+    ]
+    if not used:
+        return w, "neglected"
+    how = " and ".join(used)
+    if neglected.any():
+        i = int(np.flatnonzero(neglected)[0])
+        how += f"; neglected on {int(neglected.sum())} row(s)"
+        notes.append(
+            f"{table.source}, row {table.rows[i]}: self-weight neglected (w = 0) on "
+            f"{int(neglected.sum())} row(s), from this one (material {ident['material'][i]!r}), "
+            "while other rows have it: give their weight_per_length, or the material's "
+            "areal density"
+        )
+    return w, how
+
+
 def _materials_table(materials) -> xr.Dataset:
     return materials if isinstance(materials, xr.Dataset) else load_materials(materials)
 
@@ -553,7 +598,8 @@ def load(path, materials=None) -> xr.Dataset:
     materials : str, os.PathLike, pandas.DataFrame or xarray.Dataset, optional
         A materials table (see :func:`load_materials`). Its tensile modulus is
         joined onto every row as ``tensile_modulus`` (NaN for a material the
-        table lacks, with a :class:`DataWarning`).
+        table lacks, with a :class:`DataWarning`); its areal density, if it
+        gives one, sets the self-weight of rows that do not give their own.
 
     Returns
     -------
@@ -565,8 +611,12 @@ def load(path, materials=None) -> xr.Dataset:
         ``load`` [N], ``length`` [m], ``pressure`` [Pa], ``radius`` [m],
         ``thickness`` [m], ``tip_deflection`` [m], ``position`` [m],
         ``deflection`` [m] (NaN where empty or where the file lacks the
-        column), ``collapsed`` (bool), and with ``materials`` also
-        ``tensile_modulus`` [Pa]. Each variable's attrs give ``units`` and
+        column), ``weight_per_length`` [N/m] (the self-weight: the row's
+        own value, else from the material's areal density, else 0; see
+        :mod:`.schema`, "Self-weight"), ``collapsed`` (bool), and with
+        ``materials`` also ``tensile_modulus`` [Pa]. ``attrs["self_weight"]``
+        says how the weight was found (``"neglected"`` when it is 0
+        everywhere). Each variable's attrs give ``units`` and
         the ``source_column`` it came from; the dataset's attrs give the
         ``source``, its ``sha256`` and the ``schema`` version. Write
         ``ds["load"]``: ``ds.load`` is xarray's method of that name.
@@ -627,6 +677,10 @@ def load(path, materials=None) -> xr.Dataset:
     pressure_note = _pressure_warning(table, values, units)
     if pressure_note:
         notes.append(pressure_note)
+    mats = _materials_table(materials) if materials is not None else None
+    values["weight_per_length"], self_weight = _self_weight(
+        table, ident, values, missing, mats, notes
+    )
     data_vars = {}
     for qname, q in QUANTITIES.items():
         attrs = {
@@ -634,10 +688,11 @@ def load(path, materials=None) -> xr.Dataset:
             "long_name": q.description,
             "source_column": units[qname].name if qname in units else "",
         }
+        if qname == "weight_per_length":
+            attrs["self_weight"] = self_weight
         data_vars[qname] = ("obs", values[qname], attrs)
     data_vars["collapsed"] = ("obs", collapsed, {"long_name": "tube collapsed at this step"})
-    if materials is not None:
-        mats = _materials_table(materials)
+    if mats is not None:
         lookup = dict(
             zip(
                 mats["material"].values.tolist(),
@@ -673,6 +728,7 @@ def load(path, materials=None) -> xr.Dataset:
             "sha256": table.sha256,
             "schema": SCHEMA_VERSION,
             "collapse_observed": int(collapse_observed),
+            "self_weight": self_weight,
         },
     )
     for note in notes:
@@ -687,12 +743,15 @@ def load_materials(path) -> xr.Dataset:
     ----------
     path : str, os.PathLike or pandas.DataFrame
         A table with columns ``material`` and ``tensile_modulus_<unit>``
-        (a pressure unit, e.g. ``tensile_modulus_MPa``), one row per material.
+        (a pressure unit, e.g. ``tensile_modulus_MPa``), one row per material,
+        and optionally ``areal_density_<unit>`` (a mass per area, e.g.
+        ``areal_density_g/m^2`` or ``areal_density_g_m2``; empty where not known).
 
     Returns
     -------
     xarray.Dataset
-        Dimension ``material``; variable ``tensile_modulus`` [Pa]. The seed's
+        Dimension ``material``; variable ``tensile_modulus`` [Pa], and
+        ``areal_density`` [kg/m^2] when the table gives it. The seed's
         values (227 MPa LDPE, 495 MPa nylon) are prior information, not the
         effective bending modulus.
 
@@ -700,7 +759,7 @@ def load_materials(path) -> xr.Dataset:
     ------
     DataError
         For a missing column, a bad unit, a non-numeric or non-positive
-        modulus, an empty or repeated material name.
+        modulus or areal density, an empty or repeated material name.
     """
     table = _read(path)
     text, units, ignored = _header(table, MATERIAL_QUANTITIES, ("material",), ("tensile_modulus",))
@@ -708,6 +767,9 @@ def load_materials(path) -> xr.Dataset:
     names = table.column(text["material"])
     modulus, absent = _physical(table, units["tensile_modulus"], problems)
     col = units["tensile_modulus"]
+    density_col = units.get("areal_density")
+    if density_col is not None:
+        density, _ = _physical(table, density_col, problems)
     first: dict[str, int] = {}
     for i, name in enumerate(names):
         row = int(table.rows[i])
@@ -730,14 +792,25 @@ def load_materials(path) -> xr.Dataset:
             DataWarning,
             stacklevel=2,
         )
+    data_vars = {
+        "tensile_modulus": (
+            "material",
+            modulus,
+            {"units": "Pa", "long_name": "tensile Young's modulus", "source_column": col.name},
+        )
+    }
+    if density_col is not None:
+        data_vars["areal_density"] = (
+            "material",
+            density,
+            {
+                "units": "kg/m^2",
+                "long_name": "areal density of the wall (NaN where not known)",
+                "source_column": density_col.name,
+            },
+        )
     return xr.Dataset(
-        {
-            "tensile_modulus": (
-                "material",
-                modulus,
-                {"units": "Pa", "long_name": "tensile Young's modulus", "source_column": col.name},
-            )
-        },
+        data_vars,
         coords={"material": names.astype(str)},
         attrs={"source": table.source, "sha256": table.sha256, "schema": SCHEMA_VERSION},
     )

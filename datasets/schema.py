@@ -29,6 +29,8 @@ column                    kind            meaning
 ``collapsed`` (optional)  0/1, true/false the tube collapsed (buckled) at this step;
                                           without it the table records deflections
                                           only: every row held, no collapse observed
+``weight_per_length_<u>`` force or mass   self-weight w of the tube and all it carries,
+(optional)                per length      e.g. ``weight_per_length_N/m`` (>= 0)
 ========================  ==============  ===========================================
 
 A *mass* unit in a load column (``load_g``, ``load_kg``, ``load_lb``) gives
@@ -37,8 +39,35 @@ g0 = 9.80665 m/s^2 (exact, 3rd CGPM 1901; pint's ``standard_gravity``). The
 seed writes its length-sweep load as "15.8 g", which is 0.15495 N.
 A force unit (``load_N``, ``load_gf``, ``load_lbf``) is taken as it is.
 
+A unit suffix is any unit pint reads (``tensile_modulus_MPa``,
+``areal_density_g/m^2``). Where a header should avoid ``/`` and ``^``, a suffix pint
+cannot read as it stands may be written with ``_`` for "per" and a trailing integer
+for a power: ``areal_density_g_m2`` is g/m^2 and ``weight_per_length_N_m`` is N/m.
+A suffix pint reads as it stands keeps pint's meaning (``pressure_mm_Hg``).
+
 The optional materials table has ``material`` and ``tensile_modulus_<unit>``
-(a pressure, for example ``tensile_modulus_MPa``).
+(a pressure, for example ``tensile_modulus_MPa``), and optionally
+``areal_density_<unit>``, the mass per area of the wall (for example
+``areal_density_g/m^2``; > 0, an empty cell where it is not known).
+
+Self-weight
+-----------
+The loaded dataset's ``weight_per_length`` w (N/m) is, per row, the row's own
+``weight_per_length_<unit>`` if given (a mass per length is its weight under
+g0, as for the load); else, from the material's areal density rho_A,
+
+    w = rho_A g0 (2 pi R) n,   n = :data:`LAYERS` = 2 for an everted tube, 1 for a straight one;
+
+else 0, the self-weight neglected. The layers are an assumption about the
+construction: an everted tube's wall is carried by the pressure, and it also
+carries its tail, the not-yet-everted film that runs inside it from the root
+to the tip, flattened but of the same circumference 2 pi R and the same film,
+so twice the wall's weight; a straight tube carries its wall only. The
+dataset's ``attrs["self_weight"]`` says which: ``"given per row"``,
+``"from areal density"``, both joined by ``" and "``, or ``"neglected"``; rows
+left at 0 beside rows with weight add ``"; neglected on N row(s)"`` and a
+:class:`DataWarning`. The seed's LDPE (about 920 kg/m^3 x 50.8 um = 46.7 g/m^2)
+at R = 12.7 mm gives w = 0.073 N/m everted.
 
 Beware pint's reading of ``mil``: it is the angular milliradian. Wall
 thickness in thousandths of an inch is ``thickness_thou``.
@@ -46,6 +75,7 @@ thickness in thousandths of an inch is ``thickness_thou``.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from functools import cache
 
@@ -55,6 +85,7 @@ import pint
 __all__ = [
     "CONSTRUCTIONS",
     "IDENTITY_COLUMNS",
+    "LAYERS",
     "MATERIAL_QUANTITIES",
     "PASSTHROUGH_COLUMNS",
     "PLAUSIBLE_PRESSURE",
@@ -138,6 +169,14 @@ QUANTITIES = {
         Quantity("position", "[length]", "m", 0.0, False, "marker distance from the tip x"),
         Quantity("deflection", "[length]", "m", None, False, "marker deflection y(x) (down +)"),
         Quantity("tip_slope", "[]", "rad", None, False, "tip slope -dy/dx at x = 0 (down +)"),
+        Quantity(
+            "weight_per_length",
+            "[force] / [length]",
+            "N/m",
+            0.0,
+            False,
+            "self-weight per length w (wall and tail)",
+        ),
     )
 }
 """The physical columns of a measurement table, by prefix."""
@@ -145,7 +184,10 @@ QUANTITIES = {
 MATERIAL_QUANTITIES = {
     "tensile_modulus": Quantity(
         "tensile_modulus", "[pressure]", "Pa", 0.0, True, "tensile Young's modulus"
-    )
+    ),
+    "areal_density": Quantity(
+        "areal_density", "[mass] / [length] ** 2", "kg/m^2", 0.0, True, "areal density of the wall"
+    ),
 }
 """The physical columns of a materials table, by prefix."""
 
@@ -158,6 +200,35 @@ def registry() -> pint.UnitRegistry:
 
 STANDARD_GRAVITY = 9.80665
 """Standard gravity g0 in m/s^2 (exact by definition); a test checks pint agrees."""
+
+LAYERS = {"everted": 2, "straight": 1}
+"""Layers of wall film whose weight a tube carries, by construction (module docstring)."""
+
+_WEIGHT_OF = {"load": "[mass]", "weight_per_length": "[mass] / [length]"}
+"""Quantities given as a weight, with the mass-based kind read as a weight under g0."""
+
+_WEIGHT_KIND = {
+    "load": "a mass or a force",
+    "weight_per_length": "a force per length (N/m) or a mass per length (g/m)",
+}
+_SAFE_TOKEN = re.compile(r"([A-Za-z]+)(\d*)")
+
+
+def _parse_units(ureg: pint.UnitRegistry, unit: str):
+    """Pint's reading of ``unit``, else of its header-safe spelling (``g_m2`` is g/m^2)."""
+    try:
+        return ureg.parse_units(unit)
+    except Exception:
+        tokens = unit.split("_")
+        matches = [_SAFE_TOKEN.fullmatch(t) for t in tokens]
+        if len(tokens) < 2 or not all(matches):
+            raise
+        parts = [m.group(1) + (f"**{m.group(2)}" if m.group(2) else "") for m in matches]
+        try:
+            return ureg.parse_units(" / ".join(parts))
+        except Exception:
+            pass
+        raise
 
 
 def split_column(name: str, quantities: dict[str, Quantity] = QUANTITIES):
@@ -201,7 +272,10 @@ def si_factor(quantity: Quantity, unit: str) -> float:
     unit : str
         A pint unit expression, e.g. ``"mm"``, ``"kPa"``, ``"psi"``, ``"g"``.
         For ``load`` a mass unit is accepted and means the weight of that
-        mass: the factor includes standard gravity g0 = 9.80665 m/s^2.
+        mass: the factor includes standard gravity g0 = 9.80665 m/s^2; likewise
+        a mass per length for ``weight_per_length``. A suffix pint cannot read
+        as it stands is tried in its header-safe spelling, ``_`` for "per" and
+        a trailing integer for a power (``g_m2`` is g/m^2).
 
     Returns
     -------
@@ -216,13 +290,14 @@ def si_factor(quantity: Quantity, unit: str) -> float:
     """
     ureg = registry()
     try:
-        one = ureg.Quantity(1.0, ureg.parse_units(unit))
+        one = ureg.Quantity(1.0, _parse_units(ureg, unit))
     except Exception as exc:  # pint raises several types for unparsable input
         raise ValueError(f"unknown unit '{unit}' ({exc})") from None
-    if quantity.name == "load" and one.check("[mass]"):
+    weight_of = _WEIGHT_OF.get(quantity.name)
+    if weight_of and one.check(weight_of):
         one = one * ureg.standard_gravity
     if not one.check(quantity.dimension):
-        kind = "a mass or a force" if quantity.name == "load" else quantity.dimension
+        kind = _WEIGHT_KIND.get(quantity.name, quantity.dimension)
         hint = " (pint reads 'mil' as a milliradian; use 'thou')" if unit == "mil" else ""
         raise ValueError(
             f"unit '{unit}' is of the wrong kind for {quantity.name}: it is "
