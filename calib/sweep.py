@@ -54,9 +54,9 @@ The grid is read from YAML (:func:`load_grid`); see :func:`parse_grid` for the
 format. This module runs a sweep and re-exports the names of the modules that do
 the work: :mod:`evertcal.calib.sweep_grid` (the grid, parsed with units),
 :mod:`evertcal.calib.sweep_store` (the Zarr layout, chunking and the ``done``
-record) and :mod:`evertcal.calib.sweep_execution` (the reduction over draws, the
-dask tasks and the cluster). Depends on :mod:`evertcal.calib.predict`, xarray,
-dask.distributed and zarr; never imports PyMC.
+record) and :mod:`evertcal.calib.sweep_execution` (the reduction over draws and the
+dask tasks), and the client of :mod:`evertcal.calib.cluster`. Depends on
+:mod:`evertcal.calib.predict`, xarray, dask.distributed and zarr; never imports PyMC.
 """
 
 from __future__ import annotations
@@ -73,16 +73,16 @@ import numpy as np
 import xarray as xr
 
 from . import predict
+from .cluster import close_client as _close
+from .cluster import make_client
 from .draws import QUANTILES
 from .ranges import CONDITIONS, calibrated_ranges, extrapolation
 from .sweep_execution import (
     BLOCK_ELEMENTS,
-    _close,
     _Counter,
     _lazy,
     _run_chunks,
     chunk_statistics,
-    make_client,
     quantile,
     reduce_draws,
 )

@@ -1,4 +1,4 @@
-"""Execution of a design sweep: the reduction over draws, the dask tasks, the cluster.
+"""Execution of a design sweep: the reduction over draws and the dask tasks.
 
 Each chunk of the grid is one dask task (``xarray.apply_ufunc(...,
 dask="parallelized")``) that evaluates its conditions against all draws, in
@@ -13,13 +13,12 @@ store; the client marks it done as each write returns.
 from __future__ import annotations
 
 import math
-import os
-import sys
 import time
 
 import numpy as np
 import xarray as xr
 
+from .cluster import _limit_compiled_threads
 from .draws import QUANTILES, quantiles
 from .prediction import evaluate
 from .ranges import CONDITIONS
@@ -29,7 +28,6 @@ from .sweep_store import STAT_ATTRS, STATISTICS, _chunk_grid, _region, _write_re
 __all__ = [
     "BLOCK_ELEMENTS",
     "chunk_statistics",
-    "make_client",
     "quantile",
     "reduce_draws",
 ]
@@ -109,13 +107,6 @@ def reduce_draws(collapse_probability, tip_deflection) -> np.ndarray:
     return out.reshape((*shape, len(STATISTICS)))
 
 
-def _limit_compiled_threads() -> None:
-    """One core per dask thread: the compiled forward kernels would otherwise use them all."""
-    numba = sys.modules.get("numba")
-    if numba is not None:
-        numba.set_num_threads(1)  # thread-local in numba's threading layers
-
-
 def chunk_statistics(
     params: dict, load, length, pressure, radius, thickness, *, block: int | None = None
 ) -> np.ndarray:
@@ -166,77 +157,6 @@ def _kernel(*arrays, names, fixed, varying, collapse_law, law, block):
 
 
 # --------------------------------------------------------------------------- chunking
-
-
-def make_client(scheduler: str | None = None, workers: int | None = None, *, processes=True):
-    """A ``dask.distributed`` client: on a remote scheduler, or on a new local cluster.
-
-    Parameters
-    ----------
-    scheduler : str, optional
-        Address of a running scheduler, e.g. ``"tcp://10.0.0.5:8786"``; it is passed to
-        ``distributed.Client`` as given. ``None`` starts a ``LocalCluster``.
-    workers : int, optional
-        Local cluster only: number of single-threaded workers (default: one per CPU).
-    processes : bool
-        Local cluster only: workers in processes (default) or threads of this process.
-
-    Returns
-    -------
-    distributed.Client
-        Closing it also closes a local cluster it started.
-
-    Raises
-    ------
-    ValueError
-        If ``workers`` is not a positive integer, or is given with a ``scheduler``.
-    """
-    import distributed
-
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-    ):
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    if scheduler is not None:
-        if not isinstance(scheduler, str) or not scheduler.strip():
-            raise ValueError(
-                f"scheduler must be an address such as tcp://host:8786, got {scheduler!r}"
-            )
-        if workers is not None:
-            raise ValueError(
-                f"workers={workers!r} applies to a local cluster only; a remote scheduler "
-                f"({scheduler}) has the workers it has"
-            )
-        return distributed.Client(scheduler)
-    cluster = distributed.LocalCluster(
-        n_workers=workers or os.cpu_count() or 1,
-        threads_per_worker=1,
-        processes=processes,
-        dashboard_address=":0",  # any free port: two clusters on one machine must not clash
-    )
-    client = distributed.Client(cluster)
-    client._sweep_cluster = cluster  # closed with the client by _close
-    return client
-
-
-def _close(client) -> None:
-    """Close a client and the local cluster it started.
-
-    Every result is in the store by then, so a worker process that is slow to exit (its
-    interpreter's teardown on busy cores) is killed without the nanny's warning.
-    """
-    import logging
-
-    cluster = getattr(client, "_sweep_cluster", None)
-    client.close()
-    if cluster is not None:
-        nanny = logging.getLogger("distributed.nanny")
-        level = nanny.level
-        nanny.setLevel(logging.ERROR)
-        try:
-            cluster.close()
-        finally:
-            nanny.setLevel(level)
 
 
 def _lazy(grid: Grid, params: dict, keys: list[str], chunks, table):
