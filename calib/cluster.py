@@ -10,9 +10,15 @@ results in item order, whatever order they finish in.
 
 Worker processes are spawned (``distributed.worker.multiprocessing-method`` is
 ``"spawn"`` by default), never forked from this multi-threaded process; each imports
-PyMC and compiles its own models. The nanny sets ``OMP_NUM_THREADS`` and its kin to 1
-before a worker starts, and :func:`_call` limits numba's compiled loops to one thread,
-so that a worker uses about one core.
+PyMC and compiles its own models, and runs one task at a time (``threads_per_worker=1``).
+
+A fit keeps numba's default thread count (``NUMBA_NUM_THREADS``, the cores of its
+machine) in a worker, as it has in this process. The draws of a displacement-law fit
+depend on it: with the same seed and data, 1 and 2 numba threads gave different draws
+here (the load law's were bitwise equal), so limiting a worker to one thread would make
+its results differ from an in-process run's. Workers on machines with another number of
+cores (or another ``NUMBA_NUM_THREADS``) are not promised bitwise-equal draws. A sweep's
+chunks are a numpy reduction, and its tasks set one numba thread themselves.
 """
 
 from __future__ import annotations
@@ -134,8 +140,7 @@ def _limit_compiled_threads() -> None:
 
 
 def _call(fn, args: tuple, kwargs: dict):
-    """The task run on a worker: ``fn(*args, **kwargs)`` with single-threaded numba loops."""
-    _limit_compiled_threads()
+    """The task run on a worker: ``fn(*args, **kwargs)``."""
     return fn(*args, **kwargs)
 
 

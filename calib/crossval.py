@@ -81,6 +81,7 @@ import xarray as xr
 from scipy import special
 
 from ..forward import tip_deflection
+from .cluster import connect, map_indexed
 from .draws import draw_index, flatten, posterior, posterior_parameters, smoothmax1
 from .fit import calibrate, run_settings
 from .likelihood import interval_logp_np
@@ -604,6 +605,51 @@ def summarize(pointwise: list[dict], names: list[str], n_folds: int, cv: str) ->
     }
 
 
+def _refit_scores(
+    train: xr.Dataset,
+    held: xr.Dataset,
+    settings: Settings,
+    seed: int,
+    *,
+    draws: int,
+    tune: int,
+    chains: int,
+    sampler: str,
+    nodes: int,
+    factor_nodes: int,
+) -> list[dict]:
+    """One refit of :func:`compare_cv` and its held-out scores: one task on a cluster.
+
+    Returns per held-out specimen the fields of :func:`heldout_score` that the table
+    uses, without the per-draw arrays (which would only travel back to be dropped).
+    """
+    tree = calibrate(
+        train,
+        settings,
+        draws=draws,
+        tune=tune,
+        chains=chains,
+        seed=seed,
+        sampler=sampler,
+        progress=False,
+    )
+    keep = (
+        "specimen",
+        "material",
+        "construction",
+        "collapse_law",
+        "n_tip",
+        "n_brackets",
+        "elpd",
+        "elpd_tip",
+        "elpd_collapse",
+    )
+    return [
+        {key: r[key] for key in keep}
+        for r in heldout_score(tree, held, nodes=nodes, factor_nodes=factor_nodes)
+    ]
+
+
 def compare_cv(
     runs_or_settings,
     ds: xr.Dataset | None = None,
@@ -617,6 +663,9 @@ def compare_cv(
     nodes: int = NODES,
     factor_nodes: int = FACTOR_NODES,
     progress=None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    client=None,
 ) -> dict:
     """Exact grouped cross-validation of two runs (or settings) by refitting each fold.
 
@@ -638,7 +687,15 @@ def compare_cv(
         Quadrature nodes in the tube's modulus and collapse factor
         (:func:`heldout_score`).
     progress : callable, optional
-        Called with a line of text before each refit.
+        Called with a line of text before each refit (in this process), or as each
+        refit finishes (on a dask client).
+    scheduler, workers, client
+        Where the refits run, one per dask task (:func:`evertcal.calib.cluster.connect`):
+        a running scheduler's address, a local cluster of ``workers`` (2 or more)
+        single-threaded processes, or a client (left open). By default, and with
+        ``workers=1``, one after the other in this process. Each refit's seed is
+        ``seed + k`` for fold k wherever it runs, and the results are gathered in fold
+        order, so the table is the same.
 
     Returns
     -------
@@ -671,42 +728,59 @@ def compare_cv(
         held = _subset(ds, held_specs, keep=True, label=f"{cv} fold {k}: held out")
         _check_fold(train, held, k)
         splits.append((train, held))
-    for k, ((train, held), held_specs) in enumerate(zip(splits, folds, strict=True)):
-        for name in names:
-            if progress is not None:
-                progress(
-                    f"fold {k + 1}/{len(folds)}: refitting {name} without {len(held_specs)} "
-                    "specimen(s)"
-                )
-            tree = calibrate(
-                train,
-                settings[name],
-                draws=draws,
-                tune=tune,
-                chains=chains,
-                seed=seed + k,
-                sampler=sampler,
-                progress=False,
+    fit_kw = {
+        "draws": draws,
+        "tune": tune,
+        "chains": chains,
+        "sampler": sampler,
+        "nodes": nodes,
+        "factor_nodes": factor_nodes,
+    }
+    jobs = [(k, name) for k in range(len(folds)) for name in names]
+    items = [(*splits[k], settings[name], seed + k) for k, name in jobs]
+    with connect(scheduler, workers, client) as dask_client:
+        if dask_client is None:
+            scores = []
+            for (k, name), item in zip(jobs, items, strict=True):
+                if progress is not None:
+                    progress(
+                        f"fold {k + 1}/{len(folds)}: refitting {name} without "
+                        f"{len(folds[k])} specimen(s)"
+                    )
+                scores.append(_refit_scores(*item, **fit_kw))
+        else:
+
+            def finished(i, _res, done, total):
+                if progress is not None:
+                    k, name = jobs[i]
+                    progress(
+                        f"fold {k + 1}/{len(folds)}: refitted {name} without "
+                        f"{len(folds[k])} specimen(s) ({done}/{total} refits done)"
+                    )
+
+            scores = map_indexed(
+                dask_client, _refit_scores, items, name="cv", progress=finished, **fit_kw
             )
-            for r in heldout_score(tree, held, nodes=nodes, factor_nodes=factor_nodes):
-                out = pointwise.setdefault(
-                    r["specimen"],
-                    {
-                        "specimen": r["specimen"],
-                        "material": r["material"],
-                        "construction": r["construction"],
-                        "fold": k,
-                        "n_tip": r["n_tip"],
-                        "n_brackets": r["n_brackets"],
-                        "collapse_law": {},
-                        "elpd": {},
-                        "elpd_tip": {},
-                        "elpd_collapse": {},
-                    },
-                )
-                out["collapse_law"][name] = r["collapse_law"]
-                for key in ("elpd", "elpd_tip", "elpd_collapse"):
-                    out[key][name] = r[key]
+    for (k, name), rows in zip(jobs, scores, strict=True):  # in fold order, wherever they ran
+        for r in rows:
+            out = pointwise.setdefault(
+                r["specimen"],
+                {
+                    "specimen": r["specimen"],
+                    "material": r["material"],
+                    "construction": r["construction"],
+                    "fold": k,
+                    "n_tip": r["n_tip"],
+                    "n_brackets": r["n_brackets"],
+                    "collapse_law": {},
+                    "elpd": {},
+                    "elpd_tip": {},
+                    "elpd_collapse": {},
+                },
+            )
+            out["collapse_law"][name] = r["collapse_law"]
+            for key in ("elpd", "elpd_tip", "elpd_collapse"):
+                out[key][name] = r[key]
     rows = [r for r in pointwise.values() if len(r["elpd"]) == 2]
     result = summarize(rows, names, len(folds), cv)
     result["folds"] = folds

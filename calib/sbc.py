@@ -106,8 +106,9 @@ warm, of which sampling 2 x 1500 steps takes 1-2 s. Reusing one compiled model
 across replications (``pm.Data`` and nutpie's ``with_data``) is not possible
 from here: ``build_model`` writes the data into the graph as constants, and the
 number of held steps, hence every term's shape, changes from one dataset to
-the next. So :func:`run` spreads replications over worker processes instead
-(:func:`pool`).
+the next. So :func:`run` spreads replications over worker processes instead:
+one ``dask.distributed`` task per replication, on a local cluster (``workers``) or a
+running scheduler (``scheduler``), as a design sweep runs (:mod:`evertcal.calib.cluster`).
 """
 
 from __future__ import annotations
@@ -737,10 +738,12 @@ def run(
     *,
     seed: int = 0,
     sampler: Sampler | None = None,
-    workers: int = 1,
+    workers: int | None = None,
     alpha: float = 0.01,
     progress=None,
     executor=None,
+    scheduler: str | None = None,
+    client=None,
 ) -> dict:
     """Run ``reps`` SBC replications of ``design`` and judge their ranks.
 
@@ -753,13 +756,16 @@ def run(
     seed : int
         Replication ``i`` simulates and seeds its fit from
         ``numpy.random.default_rng([seed, i])``: neither its data nor its
-        fit's seed depend on ``workers`` or on the order of completion (the
-        ranks came out bitwise equal in and out of worker processes here).
+        fit's seed depend on where it runs or on the order of completion (the
+        ranks came out bitwise equal in and out of worker processes here, and a
+        test checks it on a local cluster).
     sampler : Sampler, optional
         Draws, warm-up and chains of each fit; default ``Sampler()``.
-    workers : int
-        Processes fitting replications at once (each compiles its own model;
-        compilation is single-threaded, so 2 workers use 2 cores).
+    workers : int, optional
+        2 or more: a local ``dask.distributed`` cluster of that many single-threaded
+        worker processes fits one replication per task (each compiles its own model;
+        compilation is single-threaded, so 2 workers use 2 cores). None or 1, without
+        a ``scheduler``: the replications run one after the other in this process.
     alpha : float
         Family-wise false-alarm rate of the pass/fail verdict: each of the K
         uniformity tests and the K x len(COVERAGE_LEVELS) coverage tests is run
@@ -771,6 +777,12 @@ def run(
     executor : concurrent.futures.Executor, optional
         Run the replications there (e.g. :func:`pool`, shared between runs so
         that each worker pays its first compilation once); overrides ``workers``.
+    scheduler : str, optional
+        Address of a running dask scheduler (``tcp://host:8786``): one task per
+        replication on its workers (:func:`evertcal.calib.cluster.make_client`).
+    client : distributed.Client, optional
+        Run the replications as tasks on this client (left open: shared between runs,
+        each worker pays its first compilation once).
 
     Returns
     -------
@@ -785,8 +797,12 @@ def run(
     """
     if not isinstance(reps, int) or reps < 2:
         raise ValueError(f"reps must be an integer >= 2, got {reps!r}")
-    if not isinstance(workers, int) or workers < 1:
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if executor is not None and (client is not None or scheduler is not None):
+        raise ValueError("give an executor, or a dask client / scheduler, not both")
     if not 0 < alpha < 1:
         raise ValueError(f"alpha must be in (0, 1), got {alpha!r}")
     sampler = sampler or Sampler()
@@ -799,21 +815,27 @@ def run(
         results.append(res)
         report(len(results), reps, res)
 
-    if executor is None and workers == 1:
-        for i in range(reps):
-            done(replicate(design, i, seed, sampler))
-    else:
+    if executor is not None:
         from concurrent.futures import as_completed
 
-        own = executor is None
-        executor = executor or pool(workers)
-        try:
-            futures = [executor.submit(replicate, design, i, seed, sampler) for i in range(reps)]
-            for fut in as_completed(futures):
-                done(fut.result())
-        finally:
-            if own:
-                executor.shutdown(cancel_futures=True)
+        futures = [executor.submit(replicate, design, i, seed, sampler) for i in range(reps)]
+        for fut in as_completed(futures):
+            done(fut.result())
+    else:
+        from .cluster import connect, map_indexed
+
+        with connect(scheduler, workers, client) as dask_client:
+            if dask_client is None:
+                for i in range(reps):
+                    done(replicate(design, i, seed, sampler))
+            else:
+                map_indexed(
+                    dask_client,
+                    replicate,
+                    [(design, i, seed, sampler) for i in range(reps)],
+                    name=f"sbc-{design.collapse_law}",
+                    progress=lambda i, res, n_done, total: done(res),
+                )
     results.sort(key=lambda r: r["rep"])
     return summarize(design, results, sampler, alpha, wall_s=time.perf_counter() - t0)
 

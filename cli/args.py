@@ -16,6 +16,7 @@ __all__ = [
     "Choices",
     "add_beam_args",
     "add_choice",
+    "add_cluster_args",
     "add_group_args",
     "add_json",
     "add_max_draws",
@@ -141,6 +142,24 @@ def add_seed(p: argparse.ArgumentParser, help: str = "random seed (default 0)") 
 def add_json(p: argparse.ArgumentParser, help: str = "print JSON in SI units") -> None:
     """Add ``--json``."""
     p.add_argument("--json", action="store_true", help=help)
+
+
+def add_cluster_args(p: argparse.ArgumentParser, task: str) -> None:
+    """Add ``--scheduler`` and ``--workers``: one ``task`` per dask task, as ``sweep`` runs."""
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help=f"address of a running dask scheduler (e.g. tcp://host:8786): one {task} per "
+        "task on its workers",
+    )
+    p.add_argument(
+        "--workers",
+        type=positive_int("--workers"),
+        default=None,
+        help=f"a local dask cluster of N single-threaded worker processes, one {task} per "
+        "task (compilation is single-threaded: 2 on 2 cores); default: one after the other "
+        "in this process",
+    )
 
 
 def add_max_draws(p: argparse.ArgumentParser, type=int, help=None) -> None:

@@ -11,7 +11,15 @@ import sys
 from pathlib import Path
 
 from ..jsonout import dumps
-from .args import COLLAPSE_LAWS, CURVATURE_LAWS, SAMPLERS, add_choice, add_json, add_seed
+from .args import (
+    COLLAPSE_LAWS,
+    CURVATURE_LAWS,
+    SAMPLERS,
+    add_choice,
+    add_cluster_args,
+    add_json,
+    add_seed,
+)
 
 __all__ = ["print_summary", "register"]
 
@@ -61,6 +69,7 @@ def register(sub) -> None:
     p.add_argument("--tune", type=int, help="warm-up steps of each refit (default 500)")
     p.add_argument("--chains", type=int, help="chains of each refit (default 2)")
     add_seed(p, help="seed of the folds and refits (default 0)")
+    add_cluster_args(p, "--cv refit")
     p.set_defaults(func=_cmd_compare)
 
 
@@ -259,7 +268,15 @@ def _compare_cv(args, runs, result) -> None:
     def progress(text):
         print(f"      {text}", file=sys.stderr, flush=True)
 
-    result["cv"] = crossval.compare_cv(runs, cv=args.cv, seed=args.seed, progress=progress, **kw)
+    result["cv"] = crossval.compare_cv(
+        runs,
+        cv=args.cv,
+        seed=args.seed,
+        progress=progress,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        **kw,
+    )
 
 
 def _print_cv(result) -> None:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from ..jsonout import dumps
 from ..reports.sbc_report import seconds, write_outputs
-from .args import Choices, add_choice, add_json, add_seed, quantity
+from .args import Choices, add_choice, add_cluster_args, add_json, add_seed, quantity
 
 __all__ = ["register"]
 
@@ -61,12 +61,7 @@ def register(sub) -> None:
         help="e.g. 227MPa: infer modulus_ratio through a materials table instead of modulus",
     )
     add_seed(p, help="replication i draws from (seed, i)")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=1,
-        help="processes fitting at once (compilation is single-threaded: 2 on 2 cores)",
-    )
+    add_cluster_args(p, "replication")
     p.add_argument(
         "--alpha",
         type=float,
@@ -78,7 +73,7 @@ def register(sub) -> None:
 
 
 def _cmd_sbc(args) -> int:
-    from ..calib import sbc
+    from ..calib import cluster, sbc
     from ..calib.model import COLLAPSE_LAWS
 
     size = FULL if args.full else CI
@@ -90,33 +85,37 @@ def _cmd_sbc(args) -> int:
     )
     laws = COLLAPSE_LAWS if args.law == "both" else (args.law,)
     results = {}
-    executor = sbc.pool(args.workers) if args.workers > 1 else None
+    where = (
+        f"on {args.scheduler}"
+        if args.scheduler
+        else f"{args.workers} worker(s)"
+        if args.workers and args.workers > 1
+        else "in this process"
+    )
     try:
-        for law in laws:
-            extra = {} if args.specimens is None else {"specimens": args.specimens}
-            design = sbc.Design.default(law, tensile_modulus=args.tensile_modulus, **extra)
-            print(
-                f"[sbc {law}] {reps} replications, {sampler.chains} x {sampler.draws} draws, "
-                f"{args.workers} worker(s)",
-                file=sys.stderr,
-                flush=True,
-            )
-            results[law] = sbc.run(
-                design,
-                reps,
-                seed=args.seed,
-                sampler=sampler,
-                workers=args.workers,
-                alpha=args.alpha,
-                progress=sys.stderr,
-                executor=executor,
-            )
+        # one client for both laws: each worker pays its first compilation once
+        with cluster.connect(args.scheduler, args.workers) as client:
+            for law in laws:
+                extra = {} if args.specimens is None else {"specimens": args.specimens}
+                design = sbc.Design.default(law, tensile_modulus=args.tensile_modulus, **extra)
+                print(
+                    f"[sbc {law}] {reps} replications, {sampler.chains} x {sampler.draws} "
+                    f"draws, {where}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                results[law] = sbc.run(
+                    design,
+                    reps,
+                    seed=args.seed,
+                    sampler=sampler,
+                    alpha=args.alpha,
+                    progress=sys.stderr,
+                    client=client,
+                )
     except ValueError as err:
         print(f"evertcal sbc: error: {err}", file=sys.stderr)
         return 2
-    finally:
-        if executor is not None:
-            executor.shutdown(cancel_futures=True)
     index = write_outputs(results, Path(args.out))
     if args.json:
         print(dumps(results))

@@ -15,8 +15,8 @@ import xarray as xr
 from scipy import stats
 
 from evertcal import cli, forward
+from evertcal.calib import cluster, sbc
 from evertcal.calib import likelihood as lk
-from evertcal.calib import sbc
 from evertcal.calib.model import SMOOTH, build_model, prepare
 from evertcal.calib.priors import PRIORS
 from evertcal.cli import sbc as sbc_cmd
@@ -463,24 +463,29 @@ def test_cli_writes_json_figure_and_page(tmp_path, monkeypatch, capsys):
     )
     fake["wall_s"] = 12.0
     calls = []
-
-    class Pool:
-        def shutdown(self, cancel_futures):
-            calls.append("shutdown")
-
-    pool = Pool()
+    client = object()
 
     def run(d, reps, **kw):
-        calls.append((d.collapse_law, reps, kw["sampler"], kw["executor"] is pool))
+        calls.append((d.collapse_law, reps, kw["sampler"], kw["client"] is client))
         return fake
 
+    def make_client(scheduler=None, workers=None):
+        calls.append(("client", scheduler, workers))
+        return client
+
     monkeypatch.setattr(sbc, "run", run)
-    monkeypatch.setattr(sbc, "pool", lambda workers: pool)
+    monkeypatch.setattr(cluster, "make_client", make_client)
+    monkeypatch.setattr(cluster, "close_client", lambda c: calls.append("closed"))
     code = cli.main(
         ["sbc", "--law", "load", "--reps", "24", "--workers", "2", "--out", str(tmp_path)]
     )
     assert code == 0
-    assert calls == [("load", 24, sbc.Sampler(500, 1000, 2), True), "shutdown"]
+    # --workers 2: a local cluster, made once for every law, closed at the end
+    assert calls == [
+        ("client", None, 2),
+        ("load", 24, sbc.Sampler(500, 1000, 2), True),
+        "closed",
+    ]
     data = json.loads((tmp_path / "sbc_load.json").read_text())
     assert data["ranks"] == fake["ranks"]
     assert (tmp_path / "sbc_load_ecdf.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -490,6 +495,32 @@ def test_cli_writes_json_figure_and_page(tmp_path, monkeypatch, capsys):
     # a failed check is exit status 1
     fake["passed"] = False
     assert cli.main(["sbc", "--law", "load", "--out", str(tmp_path)]) == 1
+
+
+def test_cli_runs_in_process_by_default_and_passes_the_scheduler(tmp_path, monkeypatch, capsys):
+    design = sbc.Design()
+    fake = sbc.summarize(
+        design, _fake_results(design, lambda rng, q: rng.integers(0, 100)), sbc.Sampler(), 0.01
+    )
+    seen, made = [], []
+    monkeypatch.setattr(sbc, "run", lambda d, reps, **kw: seen.append(kw["client"]) or fake)
+    monkeypatch.setattr(
+        cluster, "make_client", lambda scheduler=None, workers=None: made.append(scheduler) or "c"
+    )
+    monkeypatch.setattr(cluster, "close_client", lambda c: made.append(("closed", c)))
+    out = ["--law", "load", "--out", str(tmp_path)]
+    assert cli.main(["sbc", *out]) == 0
+    assert cli.main(["sbc", *out, "--workers", "1"]) == 0
+    assert seen == [None, None] and made == []  # no cluster unless asked for
+    assert cli.main(["sbc", "--law", "both", *out[2:], "--scheduler", "tcp://10.1.2.3:8786"]) == 0
+    assert seen[2:] == ["c", "c"]  # both laws on the one client
+    assert made == ["tcp://10.1.2.3:8786", ("closed", "c")]
+    capsys.readouterr()
+    monkeypatch.undo()  # the real make_client refuses workers with a scheduler
+    assert cli.main(["sbc", *out, "--scheduler", "tcp://h:8786", "--workers", "2"]) == 2
+    assert "applies to a local cluster only" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["sbc", *out, "--workers", "0"])
 
 
 def test_cli_full_flag_and_unit_errors(tmp_path, monkeypatch, capsys):

@@ -137,3 +137,32 @@ def test_the_cv_table_in_text(capsys):
     assert "grouped cross-validation (kfold:3, 3 folds" in out
     assert "LDPE   everted   n=  3" in out and "-> load" in out
     assert out.count("[same law in both runs]") == 1
+
+
+def test_compare_cv_passes_scheduler_and_workers(hand_run, tmp_path, monkeypatch, capsys):
+    from evertcal.calib import comparison, crossval
+
+    monkeypatch.setattr(comparison, "compare_by_group", lambda runs: [])  # needs their data
+    runs = []
+    for i in range(2):  # two runs of the same (hand-made) data
+        runs.append(str(fit.save_run(_loo_run(hand_run, 0, heavy=i == 0), tmp_path / f"{i}.nc")))
+    seen = []
+
+    def fake(runs, **kw):
+        seen.append({k: kw[k] for k in ("cv", "scheduler", "workers")})
+        return None
+
+    monkeypatch.setattr(crossval, "compare_cv", fake)
+    assert main(["compare", *runs, "--cv", "kfold:2", "--json"]) == 0
+    assert main(["compare", *runs, "--cv", "kfold:2", "--workers", "2", "--json"]) == 0
+    argv = ["compare", *runs, "--cv", "specimen", "--scheduler", "tcp://10.1.2.3:8786"]
+    assert main([*argv, "--json"]) == 0
+    assert seen == [
+        {"cv": "kfold:2", "scheduler": None, "workers": None},
+        {"cv": "kfold:2", "scheduler": None, "workers": 2},
+        {"cv": "specimen", "scheduler": "tcp://10.1.2.3:8786", "workers": None},
+    ]
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        main(["compare", *runs, "--cv", "kfold:2", "--workers", "0"])
+    assert "--workers must be an integer >= 1" in capsys.readouterr().err
