@@ -13,12 +13,12 @@ Worker processes are spawned (``distributed.worker.multiprocessing-method`` is
 PyMC and compiles its own models, and runs one task at a time (``threads_per_worker=1``).
 
 A fit keeps numba's default thread count (``NUMBA_NUM_THREADS``, the cores of its
-machine) in a worker, as it has in this process. The draws of a displacement-law fit
-depend on it: with the same seed and data, 1 and 2 numba threads gave different draws
-here (the load law's were bitwise equal), so limiting a worker to one thread would make
-its results differ from an in-process run's. Workers on machines with another number of
-cores (or another ``NUMBA_NUM_THREADS``) are not promised bitwise-equal draws. A sweep's
-chunks are a numpy reduction, and its tasks set one numba thread themselves.
+machine) in a worker, as it has in this process: a task changes nothing about how a
+fit runs, only where. Same seed, same code, same data and the same compiled graphs
+give bitwise-equal draws here, in this process or in a worker (the tests check it);
+workers on other machines are only promised the same results to floating-point
+rounding, which a sampler's trajectories can amplify. A sweep's tasks set one numba
+thread themselves.
 """
 
 from __future__ import annotations
