@@ -7,7 +7,9 @@ true values' ranks among the posterior draws are uniform
 ``sbc_<law>.json`` (every rank, p-value, coverage row and timing) and
 ``sbc_<law>_ecdf.png`` (the rank ECDFs with their simultaneous bands), and one
 ``sbc.html`` with the tables and figures (:mod:`evertcal.reports.sbc_report`). One
-line per replication goes to stderr. The exit status is 1 when a check fails.
+line per replication goes to stderr as it finishes. The exit status is 1 when a
+check fails. ``--workers N`` (a local dask cluster) or ``--scheduler ADDRESS`` run one
+replication per task (:mod:`evertcal.calib.cluster`); by default they run in turn here.
 
 The default size runs in CI (20 replications per law of 3-4 short sweeps,
 2 chains x 500 draws); ``--full`` runs 200 replications with longer chains.
