@@ -48,7 +48,7 @@ import numpy as np
 from pytensor.compile.mode import Mode
 from pytensor.gradient import DisconnectedType, disconnected_type, grad_not_implemented
 
-from ..calib.ops import QUANTITIES, _UniversalBase
+from ..calib.ops import QUANTITIES, UniversalBase
 from ..forward import solvers
 from ..forward._validate import check_law
 
@@ -105,7 +105,7 @@ def naive_derivative(xi, law: str = "comer", quantity: str = "h", rel_step: floa
 
 # the same elementwise float64 Op skeleton as the compiled Ops (law and quantity as
 # props); none of the numba registrations applies to these subclasses
-_NaiveBase = _UniversalBase
+_NaiveBase = UniversalBase
 
 
 class NaiveUniversalOp(_NaiveBase):

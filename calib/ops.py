@@ -67,6 +67,7 @@ from ..forward._validate import LAWS, check_law
 
 __all__ = [
     "QUANTITIES",
+    "UniversalBase",
     "UniversalDerivativeOp",
     "UniversalOp",
     "UniversalPairOp",
@@ -158,8 +159,12 @@ def _nan_safe(fn, x: np.ndarray, law: str) -> np.ndarray:
     return out
 
 
-class _UniversalBase(Op):
-    """Elementwise float64 -> float64 Op parametrised by law and quantity."""
+class UniversalBase(Op):
+    """Elementwise float64 -> float64 Op parametrised by law and quantity.
+
+    The base of the compiled universal-function Ops, and of the benchmark's naive
+    baseline (:mod:`evertcal.bench.naive`), which shares its interface.
+    """
 
     __props__ = ("law", "quantity")
 
@@ -168,17 +173,19 @@ class _UniversalBase(Op):
         self.quantity = _check_quantity(quantity)
 
     def make_node(self, xi):
+        """One float64 input, one output of its type."""
         x = _as_float64_tensor(xi)
         return Apply(self, [x], [x.type()])
 
     def infer_shape(self, node, input_shapes):
+        """Elementwise: the output has the input's shape."""
         return input_shapes
 
     def __str__(self):
         return f"{type(self).__name__}{{{self.law}, {self.quantity}}}"
 
 
-class UniversalOp(_UniversalBase):
+class UniversalOp(UniversalBase):
     """h(xi) (``quantity="h"``) or g(xi) (``"g"``) elementwise; +inf for |xi| >= pi.
 
     Parameters
@@ -215,7 +222,7 @@ class UniversalOp(_UniversalBase):
         return [tx * UniversalDerivativeOp(self.law, self.quantity)(xi)]
 
 
-class UniversalDerivativeOp(_UniversalBase):
+class UniversalDerivativeOp(UniversalBase):
     """dh/dxi or dg/dxi elementwise, in closed form; 0 below pi/2, +-inf at |xi| >= pi.
 
     It has no gradient of its own: ``pullback`` returns a ``NullType`` variable,
@@ -287,7 +294,7 @@ def _numba_funcify_universal_derivative(op, node=None, **kwargs):
     return universal_derivative_op, _CACHE_VERSION
 
 
-class UniversalPairOp(_UniversalBase):
+class UniversalPairOp(UniversalBase):
     """h (or g) and its closed-form derivative in one pass: outputs ``(f, df/dxi)``.
 
     The gradient of ``f`` is ``output_grad * df/dxi`` read from the second
