@@ -135,6 +135,7 @@ def diagnostics_section(runs: dict, ds, out: Path, figs: Figures) -> str:
         "bracket under the population law, and the LOO-PIT of each tip deflection (the step "
         "held out), should follow the diagonal.</p>" + "".join(pit_figs)
     )
+    parts.append(_adequacy_table(runs))
     for scene in scenes_of(ds):
         scene_figs = []
         for law, tree in runs.items():
@@ -156,3 +157,32 @@ def diagnostics_section(runs: dict, ds, out: Path, figs: Figures) -> str:
         if scene_figs:
             parts.append(f"<h4>{esc(SCENE_TITLES[scene])}</h4>" + "".join(scene_figs))
     return "".join(parts)
+
+
+def _adequacy_table(runs: dict) -> str:
+    """Per group: the tip deflections' posterior predictive p-values, flagged groups marked."""
+    from ..calib import adequacy
+
+    rows = []
+    for law, tree in runs.items():
+        if not all(g in tree.children for g in ("observed_data", "posterior_predictive")):
+            continue
+        for r in adequacy.check(tree):
+            flag = "MISFIT: " + "; ".join(r["reasons"]) if r["flagged"] else "-"
+            rows.append(
+                [law, f"{r['material']}, {r['construction']}", r["n"]]
+                + [f"{r['p_' + k]:.3f}" for k in adequacy.STATISTICS]
+                + [flag]
+            )
+    if not rows:
+        return ""
+    flagged = sum(row[-1] != "-" for row in rows)
+    return (
+        "<h3>Model adequacy per group</h3>"
+        + table(["law", "group", "n", "p trend in xi", "p tails", "p scale", "flag"], rows, left=2)
+        + '<p class="note">Posterior predictive p-values of three test statistics of the tip '
+        "deflections per material and construction (calib/adequacy.py): the residuals' "
+        "correlation with xi_L (two-sided), their largest size in predictive sds and their mean "
+        f"square. A group is flagged below p = {adequacy.FLAG_P}: its numbers rest on a law that "
+        f"does not describe those tubes. {flagged} flagged.</p>"
+    )

@@ -169,6 +169,9 @@ def test_bundled_report_images_are_pngs_beside_the_page(bundled_report):
     for scene in ("load_sweep", "length_sweep", "pressure_sweep"):
         assert f"sweep_{scene}.png" in srcs
     assert {"profile.png", "obstacle.png", "collapse_map_load.png", "rank_load.png"} <= set(srcs)
+    # the per-group adequacy table: every group of both runs, none flagged on these data
+    assert "Model adequacy per group" in text
+    assert text.count("LDPE, everted</td>") >= 2 and "MISFIT" not in text
 
 
 @pytest.mark.slow
