@@ -1,5 +1,14 @@
-"""Fixtures shared by tests: a run built by hand (`hand_run`), and a short data file."""
+"""Fixtures shared by tests: a run built by hand (`hand_run`), and a short data file.
 
+Also the helpers that both the library tests under tests/calib and the command-line
+tests under tests/cli need (test modules cannot import each other or this file): the
+sweeps' dask client and in-memory reference, calibration rows for a hand-made run, and
+fake SBC replications.
+"""
+
+import math
+
+import numpy as np
 import pytest
 
 
@@ -33,3 +42,110 @@ def hand_run():
 @pytest.fixture
 def short_data(tmp_path):
     return _small_data(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A dask client on two worker threads of this process, for the sweep tests."""
+    from evertcal.calib import sweep as sw
+
+    c = sw.make_client(workers=2, processes=False)
+    yield c
+    sw._close(c)
+
+
+def _sweep_reference(run, spec, max_draws=None):
+    """In-memory result: predict.evaluate over the whole grid at once, reduced with numpy."""
+    from evertcal.calib import predict
+    from evertcal.calib import sweep as sw
+
+    grid = sw.parse_grid(spec)
+    params = predict.posterior_parameters(
+        run, grid.material, grid.construction, max_draws=max_draws
+    )
+    shape = grid.shape
+    args = []
+    for name in sw.CONDITIONS:
+        c = grid.conditions[name]
+        if c.varying:
+            axis = grid.dims.index(name)
+            args.append(c.values.reshape([-1 if i == axis else 1 for i in range(len(shape))]))
+        else:
+            args.append(c.values[0])
+    prob, y = predict.evaluate(params, *args)
+    return prob, y
+
+
+@pytest.fixture
+def sweep_reference():
+    """``(run, spec, max_draws=None) -> (prob, y)``: a sweep's grid evaluated in memory."""
+    return _sweep_reference
+
+
+def _quantile_reference(a, q):
+    """np.quantile (linear) where all draws are finite; the +inf limit rule from order stats."""
+    n = a.shape[0]
+    finite = np.isfinite(a).all(axis=0)
+    out = np.full(a.shape[1:], np.nan)
+    out[finite] = np.quantile(a[:, finite], q, axis=0)
+    s = np.sort(a[:, ~finite], axis=0)
+    h = (n - 1) * q
+    k = math.floor(h)
+    g = h - k
+    lo, hi = s[k], s[min(k + 1, n - 1)]
+    out[~finite] = np.where(np.isinf(hi) & (g > 0), np.inf, lo)
+    return out
+
+
+@pytest.fixture
+def quantile_reference():
+    """``(a, q) -> quantiles over axis 0``, as a sweep reduces draws that may be +inf."""
+    return _quantile_reference
+
+
+def _with_data(run):
+    """The run, with calibration rows of LDPE/everted at L = 0.25-0.36 m, p = 7-28 kPa."""
+    import xarray as xr
+
+    rows = {
+        "load": [0.04, 0.2],
+        "length": [0.25, 0.36],
+        "pressure": [7e3, 28e3],
+        "radius": [0.0127, 0.0127],
+        "thickness": [50.8e-6, 50.8e-6],
+    }
+    data = xr.Dataset(
+        {k: ("obs", np.asarray(v)) for k, v in rows.items()},
+        coords={"material": ("obs", ["LDPE"] * 2), "construction": ("obs", ["everted"] * 2)},
+    )
+    run["evertcal_data"] = xr.DataTree(data)
+    return run
+
+
+@pytest.fixture
+def with_data():
+    """``run -> run`` with calibration rows of LDPE/everted (a known calibrated range)."""
+    return _with_data
+
+
+def _fake_sbc_results(design, ranks_of, n=24):
+    rng = np.random.default_rng(1)
+    out = []
+    for i in range(n):
+        out.append(
+            {
+                "rep": i,
+                "tries": 1,
+                "ranks": {q.label: int(ranks_of(rng, q)) for q in design.quantities()},
+                "divergences": 0,
+                "min_ess_bulk": 250.0,
+                "wall_s": 1.0,
+            }
+        )
+    return out
+
+
+@pytest.fixture
+def fake_sbc_results():
+    """``(design, ranks_of, n=24) -> replications``: SBC results with ranks from ranks_of."""
+    return _fake_sbc_results

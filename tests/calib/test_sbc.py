@@ -3,9 +3,8 @@
 The fast tests check the simulator against the fitted model term by term (the
 model's own log-density at the simulator's true parameters) and the rank
 statistics on ranks whose answer is known. The slow test runs the CI-size SBC.
+The ``sbc`` command is tested in tests/cli/test_sbc_cli.py.
 """
-
-import json
 
 import numpy as np
 import pandas as pd
@@ -14,12 +13,11 @@ import pytest
 import xarray as xr
 from scipy import stats
 
-from evertcal import cli, forward
-from evertcal.calib import cluster, sbc
+from evertcal import forward
 from evertcal.calib import likelihood as lk
+from evertcal.calib import sbc
 from evertcal.calib.model import SMOOTH, build_model, prepare
 from evertcal.calib.priors import PRIORS
-from evertcal.cli import sbc as sbc_cmd
 
 N_DATASETS = 40  # simulated datasets per law in the fast checks (a fraction of a second each)
 
@@ -420,29 +418,12 @@ def test_statistics_reject_bad_input(call, match):
         call()
 
 
-# --- verdict and command line ----------------------------------------------------------------
+# --- verdict ------------------------------------------------------------------------------------
 
 
-def _fake_results(design, ranks_of, n=24):
-    rng = np.random.default_rng(1)
-    out = []
-    for i in range(n):
-        out.append(
-            {
-                "rep": i,
-                "tries": 1,
-                "ranks": {q.label: int(ranks_of(rng, q)) for q in design.quantities()},
-                "divergences": 0,
-                "min_ess_bulk": 250.0,
-                "wall_s": 1.0,
-            }
-        )
-    return out
-
-
-def test_summarize_passes_uniform_ranks_and_fails_biased_ones():
+def test_summarize_passes_uniform_ranks_and_fails_biased_ones(fake_sbc_results):
     design = sbc.Design()
-    ok = _fake_results(design, lambda rng, q: rng.integers(0, 100))
+    ok = fake_sbc_results(design, lambda rng, q: rng.integers(0, 100))
     res = sbc.summarize(design, ok, sbc.Sampler(), alpha=0.01)
     n_checks = len(design.quantities()) * 3
     assert res["alpha_each"] == pytest.approx(0.01 / n_checks)
@@ -451,99 +432,9 @@ def test_summarize_passes_uniform_ranks_and_fails_biased_ones():
     def biased(rng, q):  # the modulus posterior sits above the truth
         return rng.integers(0, 20) if q.var == "modulus" else rng.integers(0, 100)
 
-    bad = sbc.summarize(design, _fake_results(design, biased), sbc.Sampler(), alpha=0.01)
+    bad = sbc.summarize(design, fake_sbc_results(design, biased), sbc.Sampler(), alpha=0.01)
     assert not bad["passed"]
     assert all(f.startswith("modulus[LDPE]") for f in bad["failures"])
-
-
-def test_cli_writes_json_figure_and_page(tmp_path, monkeypatch, capsys):
-    design = sbc.Design()
-    fake = sbc.summarize(
-        design, _fake_results(design, lambda rng, q: rng.integers(0, 100)), sbc.Sampler(), 0.01
-    )
-    fake["wall_s"] = 12.0
-    calls = []
-    client = object()
-
-    def run(d, reps, **kw):
-        calls.append((d.collapse_law, reps, kw["sampler"], kw["client"] is client))
-        return fake
-
-    def make_client(scheduler=None, workers=None):
-        calls.append(("client", scheduler, workers))
-        return client
-
-    monkeypatch.setattr(sbc, "run", run)
-    monkeypatch.setattr(cluster, "make_client", make_client)
-    monkeypatch.setattr(cluster, "close_client", lambda c: calls.append("closed"))
-    code = cli.main(
-        ["sbc", "--law", "load", "--reps", "24", "--workers", "2", "--out", str(tmp_path)]
-    )
-    assert code == 0
-    # --workers 2: a local cluster, made once for every law, closed at the end
-    assert calls == [
-        ("client", None, 2),
-        ("load", 24, sbc.Sampler(500, 1000, 2), True),
-        "closed",
-    ]
-    data = json.loads((tmp_path / "sbc_load.json").read_text())
-    assert data["ranks"] == fake["ranks"]
-    assert (tmp_path / "sbc_load_ecdf.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    page = (tmp_path / "sbc.html").read_text()
-    assert "collapse_factor[LDPE, straight]" in page and "sbc_load_ecdf.png" in page
-    assert "PASSED" in capsys.readouterr().out
-    # a failed check is exit status 1
-    fake["passed"] = False
-    assert cli.main(["sbc", "--law", "load", "--out", str(tmp_path)]) == 1
-
-
-def test_cli_runs_in_process_by_default_and_passes_the_scheduler(tmp_path, monkeypatch, capsys):
-    design = sbc.Design()
-    fake = sbc.summarize(
-        design, _fake_results(design, lambda rng, q: rng.integers(0, 100)), sbc.Sampler(), 0.01
-    )
-    seen, made = [], []
-    monkeypatch.setattr(sbc, "run", lambda d, reps, **kw: seen.append(kw["client"]) or fake)
-    monkeypatch.setattr(
-        cluster, "make_client", lambda scheduler=None, workers=None: made.append(scheduler) or "c"
-    )
-    monkeypatch.setattr(cluster, "close_client", lambda c: made.append(("closed", c)))
-    out = ["--law", "load", "--out", str(tmp_path)]
-    assert cli.main(["sbc", *out]) == 0
-    assert cli.main(["sbc", *out, "--workers", "1"]) == 0
-    assert seen == [None, None] and made == []  # no cluster unless asked for
-    assert cli.main(["sbc", "--law", "both", *out[2:], "--scheduler", "tcp://10.1.2.3:8786"]) == 0
-    assert seen[2:] == ["c", "c"]  # both laws on the one client
-    assert made == ["tcp://10.1.2.3:8786", ("closed", "c")]
-    capsys.readouterr()
-    monkeypatch.undo()  # the real make_client refuses workers with a scheduler
-    assert cli.main(["sbc", *out, "--scheduler", "tcp://h:8786", "--workers", "2"]) == 2
-    assert "applies to a local cluster only" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        cli.main(["sbc", *out, "--workers", "0"])
-
-
-def test_cli_full_flag_and_unit_errors(tmp_path, monkeypatch, capsys):
-    seen = []
-
-    def run(d, reps, **kw):
-        seen.append((d, reps, kw["sampler"]))
-        return sbc.summarize(
-            d, _fake_results(d, lambda rng, q: rng.integers(0, 100)), kw["sampler"], 0.01
-        )
-
-    monkeypatch.setattr(sbc, "run", run)
-    args = ["sbc", "--law", "displacement", "--full", "--tensile-modulus", "227MPa"]
-    assert cli.main([*args, "--out", str(tmp_path)]) == 0
-    design, reps, sampler = seen[0]
-    assert reps == sbc_cmd.FULL["reps"]
-    assert (sampler.draws, sampler.tune) == (sbc_cmd.FULL["draws"], sbc_cmd.FULL["tune"])
-    assert design.tensile_modulus == pytest.approx(227e6)
-    assert design.collapse_law == "displacement"
-    assert (tmp_path / "sbc_displacement_ecdf.png").exists()
-    with pytest.raises(SystemExit):
-        cli.main(["sbc", "--tensile-modulus", "227mm"])
-    assert "--tensile-modulus" in capsys.readouterr().err
 
 
 # --- the CI-size SBC ---------------------------------------------------------------------------
