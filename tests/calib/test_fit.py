@@ -182,7 +182,7 @@ def test_an_interrupted_save_keeps_the_old_run(run_pair, tmp_path, monkeypatch):
     monkeypatch.setattr(xr.DataTree, "to_netcdf", boom)
     with pytest.raises(KeyboardInterrupt):
         fit.save_run(run_pair["load"], path)
-    assert path.read_bytes() == before
+    assert path.read_bytes() == before  # the existing file untouched (nothing regenerated)
     assert [p.name for p in tmp_path.iterdir()] == ["run.nc"]
 
 

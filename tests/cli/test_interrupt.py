@@ -36,7 +36,7 @@ def assert_interrupted(code, capsys, existing):
     assert code == 130
     assert f"interrupted; nothing written; the existing {existing} is untouched" in err
     assert "Traceback" not in err
-    assert existing.read_bytes() == GOOD
+    assert existing.read_bytes() == GOOD  # the same file, never rewritten: not regenerated
     assert sorted(p.name for p in existing.parent.iterdir()) == ["data.csv", "run.nc"]
 
 
@@ -195,5 +195,5 @@ def test_real_sigint_writes_nothing(short_data, existing, tmp_path, stage):
     assert out == ""
     assert f"interrupted; nothing written; the existing {existing} is untouched" in err
     assert "Traceback" not in err
-    assert existing.read_bytes() == GOOD
+    assert existing.read_bytes() == GOOD  # the same file, never rewritten: not regenerated
     assert not [p for p in existing.parent.iterdir() if p.suffix == ".tmp"]
