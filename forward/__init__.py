@@ -6,6 +6,7 @@ other evertcal packages (forward <- datasets <- calib <- reports).
 
 from .collapse import collapse_length, collapse_load, collapse_margin, collapse_pressure
 from .deflection import deflection_profile, max_tip_deflection, tip_deflection, tip_slope
+from .elastica import Elastica, elastica_profile, elastica_tip
 from .inverse import load_from_tip_deflection
 from .pose import tip_pose
 from .stress import longitudinal_stress, root_stress
@@ -21,6 +22,7 @@ from .universal import (
 from .weight import self_weight_tip_deflection
 
 __all__ = [
+    "Elastica",
     "collapse_length",
     "collapse_load",
     "collapse_margin",
@@ -30,6 +32,8 @@ __all__ = [
     "deflection_factor_derivative",
     "deflection_factor_limit",
     "deflection_profile",
+    "elastica_profile",
+    "elastica_tip",
     "load_from_tip_deflection",
     "longitudinal_stress",
     "max_tip_deflection",

@@ -1,0 +1,615 @@
+"""Large rotation: the inflated cantilever as an elastica with the Comer moment-curvature law.
+
+Geometry and unknowns
+---------------------
+s is the arc length from the tip (s = 0) to the clamped root (s = L), theta(s) the
+angle of the tangent below the horizontal, X(s) the horizontal distance from the
+tip to the section at s. A vertical dead load Q hangs at the tip. The section at s
+carries the moment of the load about it, whose arm is the *deformed* horizontal
+distance X(s):
+
+    M(s) = Q X(s),   dX/ds = cos theta,   so  dM/ds = Q cos theta.
+
+The Comer law is local, so the curvature follows from the moment alone
+(seed eq. 1 with Q x replaced by M):
+
+    -dtheta/ds = kappa(M) = M c(m) / (E t R^3),   m = M / (p R^3),
+
+c = 1/pi unwrinkled (m <= pi/2), c = 2 / (2 pi - 2 theta0 + sin 2 theta0) once
+wrinkled, theta0(m) from the wrinkle relation (seed eq. 2). The root is clamped,
+theta(L) = 0, and the wall is taken inextensible (no axial or shear strain).
+
+The axial component of the load
+-------------------------------
+The resultant on a section is the vertical Q. Along the tangent it has the
+component Q sin theta, a tension on the section (it pulls the outboard part
+away). Comer and Levy's wrinkling criterion counts the axial membrane force,
+p pi R^2 from the pressure on the end cap, so a tension T would raise the
+wrinkling and collapse moments by the factor 1 + T / (p pi R^2). It is left out
+here, for two reasons. (i) At the root, where the moment is largest and collapse
+is decided, theta = 0 exactly, so T = 0 and the collapse criterion
+M(L) = pi p R^3 is untouched. (ii) Elsewhere T / (p pi R^2) = (Q L / (p R^3))
+(R / L) sin(theta) / pi <= (R / L) sin(theta), the same order as the beam theory's
+own neglect of the section's size against its length (3.6 % sin(theta) at the
+seed's R / L = 0.036), and it only acts where the wall is wrinkled, which is near
+the root, where theta is small. Keeping it would add R / L as a third
+dimensionless group for an effect below the model's own error.
+
+A first integral
+----------------
+Divide the two equations: cos(theta) dtheta = -kappa(M) dM / Q. With
+kappa = (p / (E t)) m c(m) and K(m) = integral_0^m mu c(mu) dmu = m^2 g(m) / (2 pi)
+(g the universal slope factor of :mod:`.universal`), and theta = 0 at the root,
+
+    sin theta(m) = lambda (K(m_L) - K(m)),   lambda = p^2 R^3 / (Q E t),        (1)
+
+with m_L = Q X(L) / (p R^3) the root moment ratio. The length fixes m_L: with
+A = Q L / (p R^3) (the small-rotation root moment ratio, xi_L) and
+ds = dm (p R^3 / Q) / cos theta,
+
+    A = integral_0^m_L dm / cos theta(m).                                        (2)
+
+The problem has two dimensionless groups only: the load ratio A and the
+slenderness-stiffness group beta = p L / (E t), with lambda = beta / A. Given
+m_L, every output is a quadrature of (1):
+
+    y_tip / L      = (1 / A) integral_0^m_L tan theta dm         (vertical tip deflection),
+    delta / L      = (1 / A) integral_0^m_L (sec theta - 1) dm   (horizontal shortening,
+                                                                  L - X(L) = L (1 - m_L / A)),
+    sin theta_tip  = lambda K(m_L)                               (tip angle),
+    s(m) / L       = (1 / A) integral_0^m sec theta dm,
+    y(s) / L       = (1 / A) integral_m^m_L tan theta dm         (profile).
+
+Small rotation
+--------------
+With theta small, sec theta = 1 + S^2 / 2, tan theta = S + S^3 / 2 (S = sin theta),
+so (2) gives m_L = A - (1/2) integral_0^A S_0^2 dm + O(lambda^4), S_0 = lambda
+(K(A) - K(m)), and with J(A) = integral_0^A (K(A) - K(m)) dm = A^3 h(A) / (3 pi)
+
+    y_tip / y_small = 1 - lambda^2 C(A) + O(lambda^4),
+    C(A) = [ A^2 c(A) integral_0^A (K(A) - K)^2 dm - integral_0^A (K(A) - K)^3 dm ] / (2 J(A)).
+
+The first term is the shortened moment arm, the second the difference between
+the arc's tan and sin; y_small is :func:`.deflection.tip_deflection`. Unwrinkled
+(c = 1/pi) C = (4 / 35) A^4 / pi^2, so y / y_small = 1 - (16 / 35) theta_tip^2: the
+elastica deflects less than the small-rotation beam, and the ratio tends to 1 as
+Q -> 0.
+
+Near and beyond the small-rotation collapse load Q_max = pi p R^3 / L
+---------------------------------------------------------------------
+Under eq. 1 (law ``"comer"``) c grows like (pi - m)^(-3/2) near collapse, so
+K(m) -> infinity like K_0 (pi - m)^(-1/2) as m -> pi. Equation (1) at the tip needs
+lambda K(m_L) = sin theta_tip <= 1, so
+
+    pi - m_L >= (K_0 beta / A)^2 > 0   for every finite load.
+
+The root moment never reaches pi p R^3: the wrinkled root turns like a hinge whose
+rotation grows without bound as its moment nears pi p R^3, the tube beyond it
+swings down, its arm X(L) shortens, and the load the tip can carry with the root
+moment just below pi p R^3 grows as Q = m_L p R^3 / X(L). So the elastica under eq. 1
+predicts:
+
+* no limit point: equation (2) has one root m_L in (0, min(A, pi)) for every A
+  (its right side increases with m_L from 0 to +infinity at lambda K(m_L) = 1), and
+  the tip deflection increases with the load (dy/dQ > 0) for every Q;
+* at Q = Q_max a finite deflection, and beyond it a steep but finite rise; the
+  width of the transition is set by beta (large beta, a soft or slender tube,
+  smears it; beta -> 0 recovers the small-rotation hinge);
+* a root kink only in the limit Q -> infinity, where theta_tip -> pi/2 and
+  y_tip -> L (the tube hangs from its root).
+
+So the geometrically exact model has no collapse of its own: collapse remains the
+collapse law's event, a root moment Q X(L) reaching f pi p R^3 (the returned
+``root_moment_ratio`` is Q X(L) / (pi p R^3)). Held loads above Q_max, as the seed's
+straight tubes show, are then possible without any scaling of the wrinkling law.
+
+Under the printed eqs. 8-9 (law ``"seed-eq8"``) c grows only like (pi - m)^(-1/2),
+K(pi) is finite, and the root can reach pi p R^3 at a finite load with a finite
+deflection: a limit of the moment at the root, beyond which the functions return
++inf (the tube collapsed), as the small-rotation model does.
+
+Numerics
+--------
+Equation (2) is solved for m_L by Newton's method safeguarded by bisection on
+(0, min(A, pi)); its derivative is 1 + lambda K'(m_L) integral_0^m_L S sec^3 theta dm,
+K' = m c. The residual is written m_L - A + integral (sec - 1) dm, exact as Q -> 0.
+The quadratures are Gauss-Legendre in pieces: in m on the unwrinkled part (graded
+geometrically towards the tip when theta_tip is close to pi/2), in
+u = sqrt(m - pi/2) on the wrinkling-onset side and v = sqrt(pi - m) on the collapse
+side (the variables of the tables in :mod:`.universal`, which absorb the square-root
+branch points), graded geometrically towards the root in v, where K varies on the
+scale v_L = sqrt(pi - m_L). K is read from the slope-factor table at the node's u or
+v directly. Below theta_tip ~ 1e-7 (relative correction < 1e-14) the small-rotation
+results are returned.
+
+Self-weight is not modelled here (``weight_per_length`` of :mod:`.deflection`): with
+a distributed load dM/ds = (Q + w s) cos theta and the first integral (1) is lost.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import universal as _universal_module
+from ._validate import check_law, finite, positive
+from .universal import (
+    HORNER,
+    NPIECES,
+    PC,
+    PI_HI,
+    PI_LO,
+    U_SCALE,
+    V_SCALE,
+    XI_SPLIT,
+    G,
+    _law_index,
+    _mode,
+)
+
+__all__ = ["Elastica", "elastica_dimensionless", "elastica_profile", "elastica_tip"]
+
+_DEG = HORNER.shape[2] - 1
+_HALF_PI = 0.5 * PI_HI
+_TWO_PI = 2.0 * math.pi
+N_M, N_U, N_V = 16, 12, 10
+GL_M_X, GL_M_W = np.polynomial.legendre.leggauss(N_M)
+GL_U_X, GL_U_W = np.polynomial.legendre.leggauss(N_U)
+GL_V_X, GL_V_W = np.polynomial.legendre.leggauss(N_V)
+SMALL_ANGLE = 1e-7
+"""Below this tip angle the O(theta^2) correction is < 1e-14: the small-rotation result."""
+MAX_ITER = 200
+
+
+def _identity(fn):
+    return fn
+
+
+if _universal_module._numba is not None:
+    import numba
+
+    # cache only under the installed name (see _numba_kernels: a module name is pickled)
+    _opts = {
+        "cache": __name__ == "evertcal.forward.elastica",
+        "error_model": "numpy",
+        "nogil": True,
+    }
+    _jit = numba.njit(**_opts)
+    _jit_parallel = numba.njit(parallel=True, **_opts)
+    _prange = numba.prange
+else:  # the same code runs as plain Python, one element at a time
+    _jit = _jit_parallel = _identity
+    _prange = range
+
+
+@_jit
+def _horner(coef, col, s):
+    i = min(int(s), NPIECES - 1)
+    t = 2.0 * (s - i) - 1.0
+    acc = coef[_DEG, col + i]
+    for k in range(_DEG - 1, -1, -1):
+        acc = acc * t + coef[k, col + i]
+    return acc
+
+
+@_jit
+def _k_u(u, cg):
+    """K(m) at u = sqrt(m - pi/2) on the onset side: m^2 g / (2 pi)."""
+    m = _HALF_PI + u * u
+    g = max(_horner(cg, 0, u * U_SCALE), 1.0)
+    return m * m * g / _TWO_PI
+
+
+@_jit
+def _k_v(v, cg, gmode):
+    """K(m) at v = sqrt(pi - m) on the collapse side."""
+    m = (PI_HI - v * v) + PI_LO
+    acc = _horner(cg, NPIECES, v * V_SCALE)
+    g = acc / v if gmode == 0 else acc
+    return m * m * max(g, 1.0) / _TWO_PI
+
+
+@_jit
+def _k_and_c(m, cg, cp, gmode, pmode):
+    """(K(m), c(m)) at a moment ratio m in [0, pi)."""
+    if m <= _HALF_PI:
+        return m * m / _TWO_PI, 1.0 / math.pi
+    if m < XI_SPLIT:
+        u = math.sqrt((m - _HALF_PI) - 0.5 * PI_LO)
+        pc = max(_horner(cp, 0, u * U_SCALE), 1.0)
+        return _k_u(u, cg), pc / math.pi
+    v = math.sqrt((PI_HI - m) + PI_LO)
+    if v == 0.0:
+        return (math.inf, math.inf) if gmode == 0 else (_k_v(0.0, cg, gmode), math.inf)
+    acc = _horner(cp, NPIECES, v * V_SCALE)
+    pc = acc / (v * v * v) if pmode == 2 else acc / v
+    return _k_v(v, cg, gmode), max(pc, 1.0) / math.pi
+
+
+@_jit
+def _add(out, k, kl, lam, wdm):
+    """Accumulate sec - 1, tan, S sec^3 at one node; False where sin theta >= 1."""
+    s = lam * (kl - k)
+    if s < 0.0:
+        s = 0.0
+    one = (1.0 - s) * (1.0 + s)
+    if one <= 0.0:
+        return False
+    c = math.sqrt(one)
+    out[0] += wdm * s * s / (c * (1.0 + c))
+    out[1] += wdm * s / c
+    out[2] += wdm * s / (one * c)
+    return True
+
+
+@_jit
+def _piece_m(out, a, b, kl, lam):
+    half, mid = 0.5 * (b - a), 0.5 * (b + a)
+    x, w = GL_M_X, GL_M_W
+    for j in range(N_M):
+        m = mid + half * x[j]
+        if not _add(out, m * m / _TWO_PI, kl, lam, half * w[j]):
+            return False
+    return True
+
+
+@_jit
+def _piece_u(out, a, b, kl, lam, cg):
+    half, mid = 0.5 * (b - a), 0.5 * (b + a)
+    x, w = GL_U_X, GL_U_W
+    for j in range(N_U):
+        u = mid + half * x[j]
+        if not _add(out, _k_u(u, cg), kl, lam, half * w[j] * 2.0 * u):
+            return False
+    return True
+
+
+@_jit
+def _piece_v(out, a, b, kl, lam, cg, gmode):
+    half, mid = 0.5 * (b - a), 0.5 * (b + a)
+    x, w = GL_V_X, GL_V_W
+    for j in range(N_V):
+        v = mid + half * x[j]
+        if not _add(out, _k_v(v, cg, gmode), kl, lam, half * w[j] * 2.0 * v):
+            return False
+    return True
+
+
+@_jit
+def _integrals(out, mb, kl, lam, cg, gmode):
+    """Integrals over [0, mb] of (sec - 1, tan, S sec^3) into ``out``; False if infeasible.
+
+    ``kl`` is K(m_L), ``lam`` lambda; the pieces are those of the module docstring.
+    """
+    out[0] = 0.0
+    out[1] = 0.0
+    out[2] = 0.0
+    # unwrinkled part, graded towards the tip when 1 - sin theta_tip is small
+    b = min(mb, _HALF_PI)
+    eps1 = 1.0 - lam * kl
+    if eps1 <= 0.0:
+        return False
+    me = math.sqrt(_TWO_PI * eps1 / lam)
+    a = 0.0
+    if me < 0.25 * b:
+        if not _piece_m(out, 0.0, me, kl, lam):
+            return False
+        a = me
+        while 2.0 * a < b:
+            if not _piece_m(out, a, 2.0 * a, kl, lam):
+                return False
+            a = 2.0 * a
+    if not _piece_m(out, a, b, kl, lam):
+        return False
+    if mb <= _HALF_PI:
+        return True
+    # onset side in u
+    ub = math.sqrt((min(mb, XI_SPLIT) - _HALF_PI) - 0.5 * PI_LO)
+    if not _piece_u(out, 0.0, ub, kl, lam, cg):
+        return False
+    if mb <= XI_SPLIT:
+        return True
+    # collapse side in v, graded towards v(mb)
+    va = math.sqrt((PI_HI - XI_SPLIT) + PI_LO)
+    vb = math.sqrt(max((PI_HI - mb) + PI_LO, 0.0))
+    if gmode == 0 and vb > 0.0:
+        while 2.0 * vb < va:
+            if not _piece_v(out, vb, 2.0 * vb, kl, lam, cg, gmode):
+                return False
+            vb = 2.0 * vb
+    return _piece_v(out, vb, va, kl, lam, cg, gmode)
+
+
+@_jit
+def _solve(A, beta, cg, cp, gmode, pmode, out):
+    """Solve (2) for m_L at (A, beta); out = (m_L, y/L, sin theta_tip, delta/L, iterations).
+
+    Returns False where the root reaches collapse first (law seed-eq8 only).
+    """
+    lam = beta / A
+    work = np.zeros(3)
+    lo, hi = 0.0, min(A, PI_HI)
+    m = hi
+    if gmode != 0 and A >= PI_HI:
+        # seed-eq8: K(pi) is finite; if the arm at m_L = pi is still too short, collapsed
+        kpi = _k_v(0.0, cg, gmode)
+        if _integrals(work, PI_HI, kpi, lam, cg, gmode) and PI_HI - A + work[0] < 0.0:
+            return False
+        m = math.nextafter(PI_HI, 0.0)
+        hi = m
+    it = 0
+    for it in range(MAX_ITER):  # noqa: B007
+        kl, cl = _k_and_c(m, cg, cp, gmode, pmode)
+        ok = lam * kl < 1.0 and _integrals(work, m, kl, lam, cg, gmode)
+        if not ok:
+            hi = m
+            m = 0.5 * (lo + hi)
+            continue
+        r = m - A + work[0]
+        if r > 0.0:
+            hi = m
+        else:
+            lo = m
+        step = r / (1.0 + lam * m * cl * work[2])
+        if abs(step) <= 4e-16 * m or hi - lo <= 4e-16 * hi:
+            break
+        new = m - step
+        m = new if lo <= new <= hi else 0.5 * (lo + hi)
+    kl, cl = _k_and_c(m, cg, cp, gmode, pmode)
+    if not (lam * kl < 1.0 and _integrals(work, m, kl, lam, cg, gmode)):
+        m = lo  # the last feasible bracket end
+        kl, cl = _k_and_c(m, cg, cp, gmode, pmode)
+        _integrals(work, m, kl, lam, cg, gmode)
+    out[0] = m
+    out[1] = work[1] / A
+    out[2] = lam * kl
+    out[3] = work[0] / A
+    out[4] = it + 1
+    return True
+
+
+@_jit_parallel
+def _solve_many(A, beta, cg, cp, gmode, pmode, out):
+    for j in _prange(A.shape[0]):
+        row = np.empty(5)
+        if _solve(A[j], beta[j], cg, cp, gmode, pmode, row):
+            for k in range(5):
+                out[j, k] = row[k]
+        else:
+            for k in range(5):
+                out[j, k] = math.inf
+            out[j, 0] = PI_HI
+            out[j, 2] = math.nan
+            out[j, 4] = 0.0
+
+
+def _coefs(law: str):
+    il = _law_index(law)
+    return HORNER[il, G], HORNER[il, PC], _mode(il, G), _mode(il, PC)
+
+
+def elastica_dimensionless(load_ratio, beta, *, law: str = "comer") -> dict:
+    """Solve the elastica in its two dimensionless groups (module docstring, eqs. 1-2).
+
+    Parameters
+    ----------
+    load_ratio : array_like of float
+        A = Q L / (p R^3) > 0 (finite), the small-rotation root moment ratio xi_L.
+    beta : array_like of float
+        beta = p L / (E t) > 0 (finite), the slenderness-stiffness group. Broadcasts
+        with ``load_ratio``.
+    law : {"comer", "seed-eq8"}
+
+    Returns
+    -------
+    dict of numpy.ndarray
+        ``root_moment`` m_L = Q X(L) / (p R^3); ``deflection`` y_tip / L;
+        ``sin_tip_angle`` sin theta_tip; ``shortening`` (L - X(L)) / L;
+        ``iterations`` of the Newton-bisection solve. Under ``"seed-eq8"``, where the
+        root reaches collapse first, m_L = pi, the deflection and shortening are +inf,
+        the tip angle's sine is NaN and iterations 0.
+    """
+    check_law(law)
+    a = positive("load_ratio", load_ratio, "(dimensionless, Q L / (p R^3))")
+    b = positive("beta", beta, "(dimensionless, p L / (E t))")
+    a, b = np.broadcast_arrays(a, b)
+    shape = a.shape
+    fa = np.ascontiguousarray(a, dtype=np.float64).reshape(-1)
+    fb = np.ascontiguousarray(b, dtype=np.float64).reshape(-1)
+    out = np.empty((fa.size, 5))
+    cg, cp, gmode, pmode = _coefs(law)
+    _solve_many(fa, fb, cg, cp, gmode, pmode, out)
+    keys = ("root_moment", "deflection", "sin_tip_angle", "shortening", "iterations")
+    return {k: out[:, i].reshape(shape) for i, k in enumerate(keys)}
+
+
+class Elastica(NamedTuple):
+    """The elastica's outputs, each a float64 array of the broadcast input shape."""
+
+    tip_deflection: np.ndarray
+    """Vertical tip deflection below the root's height, m (positive down for Q > 0)."""
+    horizontal_shortening: np.ndarray
+    """L - X(L), m: how much nearer the root the tip has moved horizontally (>= 0)."""
+    tip_angle: np.ndarray
+    """Theta at the tip, rad, in [0, pi/2) (sign of Q)."""
+    tip_slope: np.ndarray
+    """Tan theta at the tip, -dy/dX (the small-rotation ``tip_slope``'s counterpart)."""
+    root_moment_ratio: np.ndarray
+    """Q X(L) / (pi p R^3): the root moment as a fraction of the collapse moment."""
+
+
+def _inputs(load, length, pressure, radius, thickness, modulus):
+    return np.broadcast_arrays(
+        finite("load", load, "N"),
+        positive("length", length, "m"),
+        positive("pressure", pressure, "Pa"),
+        positive("radius", radius, "m"),
+        positive("thickness", thickness, "m"),
+        positive("modulus", modulus, "Pa"),
+    )
+
+
+def elastica_tip(load, length, pressure, radius, thickness, modulus, *, law="comer") -> Elastica:
+    """Tip deflection, shortening and tip angle of the inflated cantilever at large rotation.
+
+    Parameters
+    ----------
+    load : array_like of float
+        Tip load Q in N (finite); a negative load mirrors the positive one.
+    length : array_like of float
+        Undeformed length L in m (L > 0), the arc length root to tip.
+    pressure, radius, thickness, modulus : array_like of float
+        Gauge pressure p in Pa, radius R in m, wall thickness t in m, effective modulus
+        E in Pa, each > 0 and finite. All six inputs broadcast.
+    law : {"comer", "seed-eq8"}
+        The curvature law, as in :func:`.deflection.tip_deflection`.
+
+    Returns
+    -------
+    Elastica
+        Named arrays ``tip_deflection`` (m), ``horizontal_shortening`` (m),
+        ``tip_angle`` (rad), ``tip_slope`` (tan of the angle) and ``root_moment_ratio``
+        Q X(L) / (pi p R^3). Under eq. 1 every value is finite for every load (the
+        root moment stays below pi p R^3, module docstring); under ``"seed-eq8"`` a
+        load whose root moment reaches pi p R^3 gives +inf deflection and shortening,
+        tip angle pi/2 and root moment ratio 1.
+
+    Notes
+    -----
+    With A = Q L / (p R^3), beta = p L / (E t) and lambda = beta / A, the root moment
+    ratio m_L solves A = int_0^m_L dm / cos theta with sin theta = lambda (K(m_L) - K(m)),
+    K(m) = m^2 g(m) / (2 pi); then y_tip = (L / A) int_0^m_L tan theta dm,
+    L - X(L) = (L / A) int_0^m_L (sec theta - 1) dm and sin theta_tip = lambda K(m_L).
+    As Q -> 0 the results tend to :func:`.deflection.tip_deflection` and
+    :func:`.deflection.tip_slope` with relative correction -lambda^2 C(A) (module
+    docstring).
+
+    Examples
+    --------
+    >>> e = elastica_tip(0.1, 0.357, 10.34e3, 0.0127, 50.8e-6, 227e6)
+    >>> round(float(e.tip_deflection), 5)
+    0.02039
+    """
+    check_law(law)
+    Q, L, p, R, t, E = _inputs(load, length, pressure, radius, thickness, modulus)
+    shape = Q.shape
+    lr = L / R
+    with np.errstate(over="ignore", under="ignore"):
+        A = np.abs(Q / p) * lr / (R * R)
+        beta = (p / E) * (L / t)
+    # small rotation: the small-rotation slope Q L^2 / (2 pi E t R^3) g = beta A g / (2 pi)
+    from .deflection import tip_deflection, tip_slope
+
+    small_y = tip_deflection(np.abs(Q), L, p, R, t, E, law=law)
+    small_s = tip_slope(np.abs(Q), L, p, R, t, E, law=law)
+    big = (small_s >= SMALL_ANGLE) & (A > 0.0)
+    y = np.where(big, 0.0, small_y)
+    short = np.zeros(shape)
+    ang = np.where(big, 0.0, small_s)
+    mroot = np.where(big, 0.0, A)
+    if big.any():
+        sol = elastica_dimensionless(A[big], beta[big], law=law)
+        collapsed = ~np.isfinite(sol["deflection"])
+        y[big] = np.where(collapsed, np.inf, sol["deflection"] * L[big])
+        short[big] = np.where(collapsed, np.inf, sol["shortening"] * L[big])
+        ang[big] = np.where(collapsed, 0.5 * np.pi, np.arcsin(np.minimum(sol["sin_tip_angle"], 1)))
+        mroot[big] = sol["root_moment"]
+    sign = np.sign(Q)
+    with np.errstate(over="ignore"):
+        slope = np.where(ang >= 0.5 * np.pi, np.inf, np.tan(ang))
+    return Elastica(
+        tip_deflection=sign * y,
+        horizontal_shortening=np.where(Q == 0.0, 0.0, short),
+        tip_angle=sign * ang,
+        tip_slope=sign * slope,
+        root_moment_ratio=sign * mroot / np.pi,
+    )
+
+
+def elastica_profile(
+    position, load, length, pressure, radius, thickness, modulus, *, law="comer"
+) -> tuple[np.ndarray, np.ndarray]:
+    """The deformed shape at arc length ``position`` from the tip: (X from the root, y).
+
+    Parameters
+    ----------
+    position : array_like of float
+        Arc length s from the tip in m, 0 <= s <= L (the undeformed distance, where a
+        marker painted on the tube sits). Broadcasts with the rest.
+    load, length, pressure, radius, thickness, modulus, law
+        As in :func:`elastica_tip`.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        The horizontal distance of the point from the root, m, and its deflection below
+        the root's height, m. At s = 0 the tip: X(L) and ``tip_deflection``; at s = L
+        the root: (0, 0).
+
+    Notes
+    -----
+    The point's moment ratio m solves s / L = (1 / A) int_0^m sec theta dm' (Newton's
+    method, derivative sec theta(m) / A); then the distance from the root is
+    L (m_L - m) / A and y = (L / A) int_m^m_L tan theta dm'. One element at a time:
+    this is the reference path for profile data, not a calibration kernel.
+    """
+    check_law(law)
+    s = finite("position", position, "m")
+    Q, L, p, R, t, E = _inputs(load, length, pressure, radius, thickness, modulus)
+    s, Q, L, p, R, t, E = np.broadcast_arrays(s, Q, L, p, R, t, E)
+    if np.any((s < 0) | (s > L)):
+        i = np.flatnonzero((s < 0) | (s > L))[0]
+        raise ValueError(
+            f"position must lie in [0, length] m, got {float(s.flat[i])!r} "
+            f"for length {float(L.flat[i])!r} m"
+        )
+    tip = elastica_tip(Q, L, p, R, t, E, law=law)
+    cg, cp, gmode, pmode = _coefs(law)
+    x_out = np.empty(s.shape)
+    y_out = np.empty(s.shape)
+    work = np.zeros(3)
+    for j in np.ndindex(s.shape):
+        q, ll = abs(float(Q[j])), float(L[j])
+        A = q / float(p[j]) * (ll / float(R[j])) / float(R[j]) ** 2
+        r0 = float(s[j]) / ll
+        if q == 0.0 or not math.isfinite(float(tip.tip_deflection[j])):
+            y_out[j] = 0.0 if q == 0.0 else math.inf
+            x_out[j] = ll * (1.0 - r0) if q == 0.0 else 0.0
+            continue
+        beta = float(p[j]) / float(E[j]) * ll / float(t[j])
+        lam = beta / A
+        ml = abs(float(tip.root_moment_ratio[j])) * math.pi
+        if ml == A:  # small rotation: the small-rotation profile (relative error < 1e-14)
+            from .deflection import deflection_profile
+
+            y_out[j] = deflection_profile(s[j], q, ll, p[j], R[j], t[j], E[j], law=law)
+            x_out[j] = ll * (1.0 - r0)
+            continue
+        kl, _ = _k_and_c(ml, cg, cp, gmode, pmode)
+        _integrals(work, ml, kl, lam, cg, gmode)
+        tan_l = work[1]
+        target = r0 * A
+        m = min(r0 * ml, ml)
+        lo, hi = 0.0, ml
+        for _ in range(MAX_ITER):
+            k, _c = _k_and_c(m, cg, cp, gmode, pmode)
+            _integrals(work, m, kl, lam, cg, gmode)
+            r = m + work[0] - target
+            if r > 0:
+                hi = m
+            else:
+                lo = m
+            sn = min(lam * (kl - k), 1.0)
+            sec = 1.0 / math.sqrt(max((1.0 - sn) * (1.0 + sn), 1e-300))
+            step = r / sec
+            if abs(step) <= 4e-16 * ml:
+                break
+            new = m - step
+            m = new if lo <= new <= hi else 0.5 * (lo + hi)
+        _integrals(work, m, kl, lam, cg, gmode)
+        y_out[j] = ll * (tan_l - work[1]) / A
+        x_out[j] = ll * (ml - m) / A
+    sign = np.sign(Q)
+    return x_out, sign * y_out
