@@ -7,7 +7,10 @@ in the same process (machine drift cancels):
 * ``fast`` over 1e6 wrinkled configurations against ``np.exp`` over 1e6 values;
 * ``load_from_tip_deflection`` against ``tip_deflection`` over 1e6 configurations;
 * ``tip_deflection`` with self-weight (``weight_per_length > 0``) against the
-  w = 0 fast path over 1e6 wrinkled configurations (issue 11: at most 5x).
+  w = 0 fast path over 1e6 wrinkled configurations (issue 11: at most 5x);
+* the large-rotation solver (``elastica_tip``, compiled Newton on the root moment)
+  against the small-rotation fast path over the same wrinkled configurations,
+  per evaluation, with the solver's own residual and iteration count.
 
 Errors are relative to a 60-digit mpmath reference at a fixed sample of xi_L
 (``bench/data/forward_reference.json``, made by ``tools/make_reference.py``).
@@ -27,7 +30,7 @@ from .. import forward
 from ..forward import solvers, universal
 from ..reports.seed_maxima import seed_conditions, seed_maxima
 
-__all__ = ["SEED", "TARGETS", "run", "stability_checks", "weight_ratios"]
+__all__ = ["SEED", "TARGETS", "elastica_ratios", "run", "stability_checks", "weight_ratios"]
 
 # The seed's conditions, from evertcal.datasets (the seed table), in SI units.
 SEED = seed_conditions()
@@ -223,6 +226,59 @@ def weight_ratios(quick: bool = False, repeat: int = 7, n: int | None = None) ->
     }
 
 
+def elastica_ratios(quick: bool = False, repeat: int = 5, n: int | None = None) -> dict:
+    """The elastica against the small-rotation fast path, per evaluation, in one run.
+
+    ``n`` wrinkled configurations below Q_max (default 10^5, or 10^4 with ``quick``:
+    the solver costs microseconds per element). Both calls are timed best of
+    ``repeat``, interleaved. The accuracy columns are the solver's own: the relative
+    residual of the length equation A = m_L + integral (sec theta - 1) dm at the
+    returned root, and the Newton-bisection iterations it took; its agreement with an
+    independent ODE solution and the closed-form Euler elastica is in the tests.
+    """
+    from ..forward import elastica as el
+
+    n = n or (10**4 if quick else 10**5)
+    Q, L, p, R, t, E = _wrinkled_configs(n, seed=5)
+    s = slice(10)
+    forward.elastica_tip(Q[s], L[s], p[s], R[s], t[s], E[s])  # compile, if any
+    forward.tip_deflection(Q[s], L[s], p[s], R[s], t[s], E[s])
+    calls = {
+        "small": lambda: forward.tip_deflection(Q, L, p, R, t, E),
+        "elastica": lambda: forward.elastica_tip(Q, L, p, R, t, E),
+    }
+    best = dict.fromkeys(calls, math.inf)
+    load_start = os.getloadavg()
+    for _ in range(repeat):
+        for name, call in calls.items():
+            t0 = time.perf_counter()
+            call()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    A = Q * L / (p * R**3)
+    beta = p * L / (E * t)
+    d = el.elastica_dimensionless(A, beta)
+    residual = np.abs(d["root_moment"] / A + d["shortening"] - 1.0)
+    small = forward.tip_deflection(Q, L, p, R, t, E)
+    ratio = forward.elastica_tip(Q, L, p, R, t, E).tip_deflection / small
+    return {
+        "n": n,
+        "repeat": repeat,
+        "numba": universal._numba is not None,
+        "small_seconds": best["small"],
+        "elastica_seconds": best["elastica"],
+        "elastica_seconds_per_eval": best["elastica"] / n,
+        "elastica_vs_small_ratio": best["elastica"] / best["small"],
+        "max_rel_residual": float(residual.max()),
+        "mean_iterations": float(d["iterations"].mean()),
+        "max_iterations": int(d["iterations"].max()),
+        "deflection_ratio_min": float(ratio.min()),
+        "deflection_ratio_max": float(ratio.max()),
+        "cpus": os.cpu_count(),
+        "loadavg_start": round(load_start[0], 2),
+        "loadavg_end": round(os.getloadavg()[0], 2),
+    }
+
+
 def stability_checks() -> list[dict]:
     """Stiff and extreme cases; each row says what was checked and whether it held."""
     s = SEED
@@ -278,11 +334,14 @@ def run(quick: bool = False, progress=print) -> dict:
     rat = ratios(quick)
     progress("forward benchmark: self-weight against the weightless path ...")
     weight = weight_ratios(quick)
+    progress("forward benchmark: the elastica against the small-rotation path ...")
+    large = elastica_ratios(quick)
     progress("forward benchmark: seed maxima and stability checks ...")
     return {
         "accuracy": acc,
         "ratios": rat,
         "weight": weight,
+        "elastica": large,
         "targets": TARGETS,
         "error_curve": error_curve(),
         "seed_maxima": seed_maxima(),

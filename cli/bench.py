@@ -172,6 +172,21 @@ def _print_weight_bench(w: dict, targets: dict) -> None:
         )
 
 
+def _print_elastica_bench(e: dict) -> None:
+    """The large-rotation row: a ratio against the small-rotation path timed in the same run."""
+    print(
+        f"\nelastica, {e['n']:.0e} wrinkled configurations, against the small-rotation "
+        f"tip_deflection ({e['small_seconds'] * 1e3:.2f} ms, {'numba' if e['numba'] else 'numpy'}; "
+        f"load average {e['loadavg_start']:.2f} to {e['loadavg_end']:.2f} on {e['cpus']} CPUs):"
+    )
+    print(
+        f"{'elastica tip deflection':24} {e['elastica_vs_small_ratio']:10.3g}  "
+        f"({e['elastica_seconds_per_eval'] * 1e6:.2f} us per evaluation; "
+        f"{e['mean_iterations']:.1f} iterations on average, at most {e['max_iterations']}; "
+        f"residual <= {e['max_rel_residual']:.1e})"
+    )
+
+
 def _print_forward_bench(results: dict) -> None:
     print(f"{'method':7} {'law':9} {'max rel err':>12} {'median':>10} {'s/eval':>10} {'fail':>5}")
     for r in results["accuracy"]:
@@ -196,6 +211,8 @@ def _print_forward_bench(results: dict) -> None:
         print(f"{name:24} {val:10.3g}  target {op} {target:g}  {'pass' if ok else 'FAIL'}")
     if "weight" in results:
         _print_weight_bench(results["weight"], t)
+    if "elastica" in results:
+        _print_elastica_bench(results["elastica"])
     print()
     for s in results["seed_maxima"]:
         print(
