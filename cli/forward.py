@@ -6,6 +6,13 @@ of them includes the tube's self-weight w: the moment is Q x + w x^2 / 2, the ti
 deflection and slope are measured from the unloaded tube, already sagging under its
 weight (the sag itself is printed beside them), and the collapse load is what the tip
 can still carry, pi p R^3 / L - w L / 2.
+
+``--geometry elastica`` solves the large-rotation cantilever instead (the moment arm is
+the deformed horizontal distance to the load, :mod:`evertcal.forward.elastica`): the tip
+deflection is vertical, the horizontal shortening and the root moment Q X(L) are printed
+beside it, and the root stress and collapse margin use that root moment. Under eq. 1 the
+root moment stays below pi p R^3 for every load, so the deflection is finite beyond the
+small-rotation Q_max (printed for reference). Self-weight is not modelled there.
 """
 
 from __future__ import annotations
@@ -15,7 +22,9 @@ import math
 from ..jsonout import dumps
 from .args import CURVATURE_LAWS, add_beam_args, add_choice, add_json, quantity
 
-__all__ = ["register"]
+__all__ = ["GEOMETRIES", "register"]
+
+GEOMETRIES = ("small", "elastica")
 
 
 def register(sub) -> None:
@@ -31,11 +40,22 @@ def register(sub) -> None:
         "gravity); default 0, the weightless tube",
     )
     add_choice(p, "--law", choices=CURVATURE_LAWS, metavar="LAW", default="comer")
+    add_choice(
+        p,
+        "--geometry",
+        choices=GEOMETRIES,
+        metavar="GEOMETRY",
+        default="small",
+        help="small rotation (the seed's eq. 1 beam) or the elastica (large rotation, the "
+        "moment arm the deformed horizontal distance)",
+    )
     add_json(p)
     p.set_defaults(func=_cmd_forward)
 
 
 def _cmd_forward(args) -> int:
+    if args.geometry == "elastica":
+        return _cmd_elastica(args)
     from .. import forward as fw
 
     w = args.weight_per_length
@@ -61,6 +81,7 @@ def _cmd_forward(args) -> int:
         "self_weight_sag": {"value": sag, "unit": "m"},
         "measured_from": "unloaded, sagging" if w > 0 else "unloaded, straight",
         "law": args.law,
+        "geometry": "small",
         "collapsed": bool(margin <= 0),
     }
     if args.json:
@@ -93,5 +114,59 @@ def _cmd_forward(args) -> int:
         print(f"collapse load    {qmax:.4g} N (Q_max = pi p R^3 / L - w L / 2)")
     else:
         print(f"collapse load    {qmax:.4g} N (Q_max = pi p R^3 / L)")
+    print(f"margin           {100 * margin:.2f} % of the collapse moment in reserve")
+    return 0
+
+
+def _cmd_elastica(args) -> int:
+    from .. import forward as fw
+
+    if args.weight_per_length > 0:
+        raise ValueError(
+            f"--weight-per-length must be 0 with --geometry elastica, got "
+            f"{args.weight_per_length!r} N/m: self-weight is not modelled at large rotation"
+        )
+    beam = (args.load, args.length, args.pressure, args.radius, args.thickness)
+    e = fw.elastica_tip(*beam, args.modulus, law=args.law)
+    y, short = float(e.tip_deflection), float(e.horizontal_shortening)
+    ratio = abs(float(e.root_moment_ratio))
+    # the root moment is Q X(L): the stress at the root is that of a beam of length X(L)
+    arm = args.length - short
+    stress = float(fw.root_stress(args.load, arm, *beam[2:])) if math.isfinite(arm) else math.inf
+    qmax = float(fw.collapse_load(args.length, args.pressure, args.radius))
+    margin = 1.0 - ratio
+    out = {
+        "tip_deflection": {"value": y, "unit": "m"},
+        "horizontal_shortening": {"value": short, "unit": "m"},
+        "tip_slope": {"value": float(e.tip_slope), "unit": "1"},
+        "tip_angle": {"value": float(e.tip_angle), "unit": "rad"},
+        "root_moment_ratio": {"value": ratio, "unit": "1"},
+        "root_stress": {"value": stress, "unit": "Pa"},
+        # the small-rotation collapse load pi p R^3 / L, for reference
+        "collapse_load": {"value": qmax, "unit": "N"},
+        "collapse_margin": {"value": margin, "unit": "1"},
+        "weight_per_length": {"value": 0.0, "unit": "N/m"},
+        "measured_from": "unloaded, straight",
+        "law": args.law,
+        "geometry": "elastica",
+        "collapsed": bool(margin <= 0),
+    }
+    if args.json:
+        print(dumps(out))
+        return 0
+    print(f"law              {args.law}")
+    print("geometry         elastica (large rotation; self-weight neglected)")
+    if margin <= 0:
+        print("COLLAPSED: the root moment Q X(L) reached pi p R^3")
+    print(f"tip deflection   {y * 1e3:.4g} mm (vertical)")
+    print(f"shortening       {short * 1e3:.4g} mm (horizontal, L - X(L))")
+    angle = math.degrees(float(e.tip_angle))
+    print(f"tip angle        {angle:.4g} deg (slope {float(e.tip_slope):.4g})")
+    print(f"root moment      {100 * ratio:.4g} % of pi p R^3 (Q X(L))")
+    print(f"root stress      {stress / 1e6:.4g} MPa")
+    print(
+        f"Q_max            {qmax:.4g} N (small rotation, pi p R^3 / L; load / Q_max "
+        f"{args.load / qmax:.4g})"
+    )
     print(f"margin           {100 * margin:.2f} % of the collapse moment in reserve")
     return 0
