@@ -51,12 +51,29 @@ log f_s = log collapse_factor[m, c] + collapse_scatter z'_s (over ``specimen``, 
 Deflection beyond the theoretical collapse
 ------------------------------------------
 Straight tubes in the seed held loads up to about 107 % of Q_max, where eq. 1
-has no finite deflection. The deflection law is therefore scaled by the
-specimen's collapse factor when it exceeds 1: xi_eff = xi_L / s_s with
-s_s = smoothmax(1, f_s) (a tube stronger than the theory wrinkles later, and its
-hinge forms where it collapses), while a tube that collapses early (f_s < 1,
-eversion creases) deflects as the plain law until it does. Such rows are thus
-modelled, never dropped.
+has no finite deflection. ``Settings.straight_near_hinge`` names how the model
+treats the deflection there (it acts on every specimen with a collapse factor
+f_s > 1, which in the seed's data are the straight tubes):
+
+``"scaled"`` (default, the model as it has always been)
+    The deflection law is scaled by the specimen's collapse factor when it
+    exceeds 1: xi_eff = xi_L / s_s with s_s = smoothmax(1, f_s) (a tube stronger
+    than the theory wrinkles later, and its hinge forms where it collapses),
+    while a tube that collapses early (f_s < 1, eversion creases) deflects as the
+    plain law until it does. Such rows are thus modelled, never dropped. The
+    scaling has no mechanical basis of its own: it is a device that keeps the
+    held steps beyond Q_max finite.
+``"hinge"``
+    The plain law, s_s = 1 for every specimen: eq. 1 as printed. A held step at or
+    beyond the hinge (xi_L >= pi) is evaluated at xi = XI_CAP, where the deflection
+    is finite but huge, so such data weigh against the option; it is the baseline
+    that the other two are compared with (by cross-validation), and it is the
+    right model for data that never pass Q_max.
+
+The geometrically nonlinear alternative, the elastica
+(:mod:`evertcal.forward.elastica`), has a finite deflection beyond Q_max without
+any scaling; it is available in the forward model and the CLI, not yet inside
+this model.
 
 What is left out
 ----------------
@@ -81,6 +98,7 @@ from .priors import PRIORS
 
 __all__ = [
     "COLLAPSE_LAWS",
+    "NEAR_HINGE",
     "ModelData",
     "Settings",
     "build_model",
@@ -97,6 +115,7 @@ SMOOTH = 0.005  # width of smoothmax(1, f): s = 1 + SMOOTH softplus((f - 1) / SM
 XI_CAP = np.pi * (1.0 - 1e-9)  # predictions are evaluated at most here: finite, huge
 UNBOUNDED_STEP = 0.05  # scale of f_s - a for specimens with no upper bound on f_s
 THRESHOLD_RESOLUTION = 0.05  # log-scale resolution of a collapse displacement (2 mm in 40)
+NEAR_HINGE = ("scaled", "hinge")  # Settings.straight_near_hinge (module docstring)
 
 
 @dataclass(frozen=True)
@@ -109,6 +128,7 @@ class Settings:
     threshold_resolution: float = THRESHOLD_RESOLUTION
     threshold_constructions: tuple[str, ...] = ("everted",)
     noise_groups: str = "group"
+    straight_near_hinge: str = "scaled"
 
     def __post_init__(self):
         cons = self.threshold_constructions
@@ -133,6 +153,11 @@ class Settings:
             )
         if self.law not in ("comer", "seed-eq8"):
             raise ValueError(f"law must be 'comer' or 'seed-eq8', got {self.law!r}")
+        # the deflection beyond the small-rotation hinge (module docstring)
+        if self.straight_near_hinge not in NEAR_HINGE:
+            raise ValueError(
+                f"straight_near_hinge must be one of {NEAR_HINGE}, got {self.straight_near_hinge!r}"
+            )
 
     def to_dict(self) -> dict:
         """The settings as a plain dict."""
@@ -462,9 +487,10 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             cf = PRIORS["collapse_factor"].pymc("collapse_factor", dims=("material", cdim))
             cf_scatter = PRIORS["collapse_scatter"].pymc("collapse_scatter")
             f_s = _specimen_collapse_factors(data, cf, cf_scatter, members, spec_factor, sdim)
-            if sdim == "specimen":  # every specimen has a factor (the load law)
+            scaled = settings.straight_near_hinge == "scaled"  # "hinge": s_s = 1, plain law
+            if scaled and sdim == "specimen":  # every specimen has a factor (the load law)
                 scale_s = _smoothmax1(f_s)
-            else:
+            elif scaled:
                 scale_s = pt.set_subtensor(scale_s[members], _smoothmax1(f_s))
         by_group = settings.noise_groups == "group"
         sigma = PRIORS["sigma"].pymc(

@@ -15,13 +15,16 @@ from .args import (
     COLLAPSE_LAWS,
     CURVATURE_LAWS,
     SAMPLERS,
+    Choices,
     add_choice,
     add_cluster_args,
     add_json,
     add_seed,
 )
 
-__all__ = ["print_summary", "register"]
+__all__ = ["NEAR_HINGE", "print_summary", "register"]
+
+NEAR_HINGE = Choices(".calib.model", "NEAR_HINGE")
 
 
 def register(sub) -> None:
@@ -32,6 +35,16 @@ def register(sub) -> None:
     add_choice(p, "--collapse-law", choices=COLLAPSE_LAWS, metavar="LAW", default="load")
     add_choice(
         p, "--law", choices=CURVATURE_LAWS, metavar="LAW", default="comer", help="curvature law"
+    )
+    add_choice(
+        p,
+        "--near-hinge",
+        dest="straight_near_hinge",
+        choices=NEAR_HINGE,
+        metavar="MODE",
+        default="scaled",
+        help="deflection of tubes that hold beyond the small-rotation hinge (f_s > 1, the "
+        "straight tubes): xi / smoothmax(1, f_s) (scaled) or the plain law (hinge)",
     )
     p.add_argument(
         "--out",
@@ -142,7 +155,11 @@ def _calibrate(args, out: Path) -> int:
     from ..datasets import load
 
     ds = load(args.data, materials=args.materials)
-    settings = Settings(collapse_law=args.collapse_law, law=args.law)
+    settings = Settings(
+        collapse_law=args.collapse_law,
+        law=args.law,
+        straight_near_hinge=args.straight_near_hinge,
+    )
     print(
         f"calibrating {ds.sizes['obs']} rows of {args.data} "
         f"(collapse law: {args.collapse_law}, {args.chains} chains x {args.draws} draws, "
