@@ -122,6 +122,17 @@ scale v_L = sqrt(pi - m_L). K is read from the slope-factor table at the node's 
 v directly. Below theta_tip ~ 1e-7 (relative correction < 1e-14) the small-rotation
 results are returned.
 
+Derivatives, for calibration: with R(m_L, A, lambda) = m_L + I_0 - A = 0,
+I_0 = integral (sec - 1) dm, I_1 = integral tan dm, dS/dm_L = lambda K'(m_L) and
+dS/dlambda = S / lambda (no endpoint terms: sec - 1 and tan vanish at the root),
+
+    dR/dm_L = 1 + lambda K' J_1,  dR/dlambda = J_2 / lambda,
+    dI_1/dm_L = lambda K' J_0,   dI_1/dlambda = J_1 / lambda,
+    J_k = integral S^k sec^3 theta dm,
+
+and y / L = I_1 / A with lambda = beta / A give d(y/L)/dA and d(y/L)/dbeta by the
+implicit function theorem, from the same quadrature nodes.
+
 Self-weight is not modelled here (``weight_per_length`` of :mod:`.deflection`): with
 a distributed load dM/ds = (Q + w s) cos theta and the first integral (1) is lost.
 """
@@ -230,7 +241,7 @@ def _k_and_c(m, cg, cp, gmode, pmode):
 
 @_jit
 def _add(out, k, kl, lam, wdm):
-    """Accumulate sec - 1, tan, S sec^3 at one node; False where sin theta >= 1."""
+    """Accumulate sec - 1, tan, S sec^3, S^2 sec^3, sec^3 at one node; False if sin >= 1."""
     s = lam * (kl - k)
     if s < 0.0:
         s = 0.0
@@ -238,9 +249,12 @@ def _add(out, k, kl, lam, wdm):
     if one <= 0.0:
         return False
     c = math.sqrt(one)
+    sec3 = 1.0 / (one * c)
     out[0] += wdm * s * s / (c * (1.0 + c))
     out[1] += wdm * s / c
-    out[2] += wdm * s / (one * c)
+    out[2] += wdm * s * sec3
+    out[3] += wdm * s * s * sec3
+    out[4] += wdm * sec3
     return True
 
 
@@ -279,13 +293,12 @@ def _piece_v(out, a, b, kl, lam, cg, gmode):
 
 @_jit
 def _integrals(out, mb, kl, lam, cg, gmode):
-    """Integrals over [0, mb] of (sec - 1, tan, S sec^3) into ``out``; False if infeasible.
+    """Integrals over [0, mb] of the five sums of :func:`_add` into ``out``; False if infeasible.
 
     ``kl`` is K(m_L), ``lam`` lambda; the pieces are those of the module docstring.
     """
-    out[0] = 0.0
-    out[1] = 0.0
-    out[2] = 0.0
+    for i in range(5):
+        out[i] = 0.0
     # unwrinkled part, graded towards the tip when 1 - sin theta_tip is small
     b = min(mb, _HALF_PI)
     eps1 = 1.0 - lam * kl
@@ -324,12 +337,15 @@ def _integrals(out, mb, kl, lam, cg, gmode):
 
 @_jit
 def _solve(A, beta, cg, cp, gmode, pmode, out):
-    """Solve (2) for m_L at (A, beta); out = (m_L, y/L, sin theta_tip, delta/L, iterations).
+    """Solve (2) for m_L at (A, beta) into ``out``.
+
+    out = (m_L, y/L, sin theta_tip, delta/L, iterations, d(y/L)/dA, d(y/L)/dbeta), the
+    derivatives by implicit differentiation (module docstring).
 
     Returns False where the root reaches collapse first (law seed-eq8 only).
     """
     lam = beta / A
-    work = np.zeros(3)
+    work = np.zeros(5)
     lo, hi = 0.0, min(A, PI_HI)
     m = hi
     if gmode != 0 and A >= PI_HI:
@@ -367,18 +383,28 @@ def _solve(A, beta, cg, cp, gmode, pmode, out):
     out[2] = lam * kl
     out[3] = work[0] / A
     out[4] = it + 1
+    # implicit differentiation of R = m + I0 - A = 0 with lambda = beta / A
+    lk = lam * m * cl  # lambda K'(m_L)
+    r_m = 1.0 + lk * work[2]  # dR/dm
+    r_lam = work[3] / lam  # dR/dlambda
+    i1_m = lk * work[4]  # dI1/dm
+    i1_lam = work[2] / lam  # dI1/dlambda
+    dm_db = -(r_lam / A) / r_m
+    dm_da = (1.0 + r_lam * lam / A) / r_m
+    out[5] = -work[1] / (A * A) + (i1_m * dm_da - i1_lam * lam / A) / A
+    out[6] = (i1_m * dm_db + i1_lam / A) / A
     return True
 
 
 @_jit_parallel
 def _solve_many(A, beta, cg, cp, gmode, pmode, out):
     for j in _prange(A.shape[0]):
-        row = np.empty(5)
+        row = np.empty(7)
         if _solve(A[j], beta[j], cg, cp, gmode, pmode, row):
-            for k in range(5):
+            for k in range(7):
                 out[j, k] = row[k]
         else:
-            for k in range(5):
+            for k in range(7):
                 out[j, k] = math.inf
             out[j, 0] = PI_HI
             out[j, 2] = math.nan
@@ -407,9 +433,13 @@ def elastica_dimensionless(load_ratio, beta, *, law: str = "comer") -> dict:
     dict of numpy.ndarray
         ``root_moment`` m_L = Q X(L) / (p R^3); ``deflection`` y_tip / L;
         ``sin_tip_angle`` sin theta_tip; ``shortening`` (L - X(L)) / L;
-        ``iterations`` of the Newton-bisection solve. Under ``"seed-eq8"``, where the
+        ``iterations`` of the Newton-bisection solve; ``deflection_d_load_ratio`` and
+        ``deflection_d_beta``, the partial derivatives of y_tip / L (implicit
+        differentiation of eq. 2, module docstring). Under ``"seed-eq8"``, where the
         root reaches collapse first, m_L = pi, the deflection and shortening are +inf,
-        the tip angle's sine is NaN and iterations 0.
+        the tip angle's sine is NaN and iterations 0. The solve is run at every
+        element, also at loads so small that :func:`elastica_tip` returns the
+        small-rotation value instead.
     """
     check_law(law)
     a = positive("load_ratio", load_ratio, "(dimensionless, Q L / (p R^3))")
@@ -418,10 +448,18 @@ def elastica_dimensionless(load_ratio, beta, *, law: str = "comer") -> dict:
     shape = a.shape
     fa = np.ascontiguousarray(a, dtype=np.float64).reshape(-1)
     fb = np.ascontiguousarray(b, dtype=np.float64).reshape(-1)
-    out = np.empty((fa.size, 5))
+    out = np.empty((fa.size, 7))
     cg, cp, gmode, pmode = _coefs(law)
     _solve_many(fa, fb, cg, cp, gmode, pmode, out)
-    keys = ("root_moment", "deflection", "sin_tip_angle", "shortening", "iterations")
+    keys = (
+        "root_moment",
+        "deflection",
+        "sin_tip_angle",
+        "shortening",
+        "iterations",
+        "deflection_d_load_ratio",
+        "deflection_d_beta",
+    )
     return {k: out[:, i].reshape(shape) for i, k in enumerate(keys)}
 
 
@@ -569,7 +607,7 @@ def elastica_profile(
     cg, cp, gmode, pmode = _coefs(law)
     x_out = np.empty(s.shape)
     y_out = np.empty(s.shape)
-    work = np.zeros(3)
+    work = np.zeros(5)
     for j in np.ndindex(s.shape):
         q, ll = abs(float(Q[j])), float(L[j])
         A = q / float(p[j]) * (ll / float(R[j])) / float(R[j]) ** 2

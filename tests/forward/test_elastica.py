@@ -360,3 +360,23 @@ def test_docstring_examples_run():
     import evertcal.forward.elastica as module
 
     assert doctest.testmod(module).failed == 0
+
+
+@pytest.mark.parametrize(("fraction", "beta"), [(0.3, 0.3), (0.8, 0.05), (1.0, 0.3), (1.3, 1.0)])
+def test_derivatives_agree_with_central_differences(fraction, beta):
+    # d(y/L)/dA and d(y/L)/dbeta by implicit differentiation, against central differences
+    # of the solver itself (step 1e-5 relative: truncation ~1e-10, rounding ~1e-11)
+    a = fraction * math.pi
+    d = elastica_dimensionless(a, beta)
+    for key, arg in (("deflection_d_load_ratio", 0), ("deflection_d_beta", 1)):
+        x = [a, beta]
+        h = 1e-5 * x[arg]
+        up, down = list(x), list(x)
+        up[arg] += h
+        down[arg] -= h
+        fd = (
+            float(elastica_dimensionless(*up)["deflection"])
+            - float(elastica_dimensionless(*down)["deflection"])
+        ) / (2 * h)
+        assert float(d[key]) == pytest.approx(fd, rel=1e-7), key
+        assert float(d[key]) > 0  # a larger load or a softer wall deflects more
