@@ -70,10 +70,17 @@ f_s > 1, which in the seed's data are the straight tubes):
     that the other two are compared with (by cross-validation), and it is the
     right model for data that never pass Q_max.
 
-The geometrically nonlinear alternative, the elastica
-(:mod:`evertcal.forward.elastica`), has a finite deflection beyond Q_max without
-any scaling; it is available in the forward model and the CLI, not yet inside
-this model.
+``"elastica"``
+    Large rotation (:mod:`evertcal.forward.elastica`): the moment arm is the
+    deformed horizontal distance to the load, and under eq. 1 the deflection is
+    finite beyond Q_max without any scaling (the root moment stays below
+    pi p R^3). It replaces the tip deflections of the sweep scenes for every
+    construction, and so also the ends of the displacement law's brackets, with
+    s_s = 1: y = L Y(Q L / (p R^3), p L / (E_s t)), through the compiled Op of
+    :mod:`evertcal.calib.elastica_op` and its closed-form gradient. The collapse
+    factors stay nominal (Q L / (pi p R^3) at the bracket, as in the data), and
+    the tip-slope, profile-marker and obstacle terms keep the scaled small-rotation
+    law (their large-rotation forms are not modelled here).
 
 What is left out
 ----------------
@@ -115,7 +122,7 @@ SMOOTH = 0.005  # width of smoothmax(1, f): s = 1 + SMOOTH softplus((f - 1) / SM
 XI_CAP = np.pi * (1.0 - 1e-9)  # predictions are evaluated at most here: finite, huge
 UNBOUNDED_STEP = 0.05  # scale of f_s - a for specimens with no upper bound on f_s
 THRESHOLD_RESOLUTION = 0.05  # log-scale resolution of a collapse displacement (2 mm in 40)
-NEAR_HINGE = ("scaled", "hinge")  # Settings.straight_near_hinge (module docstring)
+NEAR_HINGE = ("scaled", "hinge", "elastica")  # Settings.straight_near_hinge (docstring)
 
 
 @dataclass(frozen=True)
@@ -487,7 +494,8 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             cf = PRIORS["collapse_factor"].pymc("collapse_factor", dims=("material", cdim))
             cf_scatter = PRIORS["collapse_scatter"].pymc("collapse_scatter")
             f_s = _specimen_collapse_factors(data, cf, cf_scatter, members, spec_factor, sdim)
-            scaled = settings.straight_near_hinge == "scaled"  # "hinge": s_s = 1, plain law
+            # "hinge": s_s = 1, the plain law; "elastica" scales only the other terms
+            scaled = settings.straight_near_hinge != "hinge"
             if scaled and sdim == "specimen":  # every specimen has a factor (the load law)
                 scale_s = _smoothmax1(f_s)
             elif scaled:
@@ -503,6 +511,11 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             return sigma[data.spec_material[sp]]
 
         def tip_mean(sp, q, length, p, r, t):
+            if settings.straight_near_hinge == "elastica":
+                from .elastica_op import elastica_deflection
+
+                a = q * length / (p * r**3)  # unscaled: the elastica is finite beyond Q_max
+                return length * elastica_deflection(a, p * length / (e_s[sp] * t), law), a
             zeta = pt.minimum(q * length / (p * r**3) / scale_s[sp], XI_CAP)
             pref = q * length**3 / (3 * np.pi * e_s[sp] * t * r**3)
             return pref * deflection_factor(zeta, law), zeta

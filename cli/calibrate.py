@@ -44,7 +44,8 @@ def register(sub) -> None:
         metavar="MODE",
         default="scaled",
         help="deflection of tubes that hold beyond the small-rotation hinge (f_s > 1, the "
-        "straight tubes): xi / smoothmax(1, f_s) (scaled) or the plain law (hinge)",
+        "straight tubes): xi / smoothmax(1, f_s) (scaled), the plain law (hinge), or "
+        "large rotation for every tip deflection (elastica)",
     )
     p.add_argument(
         "--out",

@@ -84,6 +84,6 @@ def test_the_hinge_option_is_the_plain_law(data):
 
 
 def test_an_unknown_option_is_refused():
-    assert NEAR_HINGE == ("scaled", "hinge")
+    assert NEAR_HINGE == ("scaled", "hinge", "elastica")
     with pytest.raises(ValueError, match=r"straight_near_hinge must be one of .*got 'xi/f'"):
         Settings(straight_near_hinge="xi/f")
