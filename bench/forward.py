@@ -8,7 +8,7 @@ in the same process (machine drift cancels):
 * ``load_from_tip_deflection`` against ``tip_deflection`` over 1e6 configurations;
 * ``tip_deflection`` with self-weight (``weight_per_length > 0``) against the
   w = 0 fast path over 1e6 wrinkled configurations (issue 11: at most 5x);
-* the large-rotation solver (``elastica_tip``, compiled Newton on the root moment)
+* the large-rotation solver (``elastica_tip``, a compiled Newton solve of its length equation)
   against the small-rotation fast path over the same wrinkled configurations,
   per evaluation, with the solver's own residual and iteration count.
 

@@ -110,9 +110,18 @@ deflection: a limit of the moment at the root, beyond which the functions return
 
 Numerics
 --------
-Equation (2) is solved for m_L by Newton's method safeguarded by bisection on
-(0, min(A, pi)); its derivative is 1 + lambda K'(m_L) integral_0^m_L S sec^3 theta dm,
-K' = m c. The residual is written m_L - A + integral (sec - 1) dm, exact as Q -> 0.
+Equation (2) is solved by Newton's method, safeguarded by bisection, in
+z = logit(sin theta_tip), so that both sin theta_tip (small loads) and
+1 - sin theta_tip (a tube near vertical, where (2) depends on it only through a
+logarithm) keep full relative precision; m_L = K^-1(sin theta_tip / lambda) by Newton
+in the tables' variables, and 1 - S = (1 - sin theta_tip) + lambda K(m) is formed
+without cancellation. The root is bracketed by m_L <= min(A, pi) (sec >= 1 in (2)).
+Its derivative is dR/dsigma = 1 / (lambda K'(m_L)) + integral S sec^3 theta dm,
+K' = m c. The residual is written m_L - A + integral (sec - 1) dm, exact as Q -> 0, and
+the deflection as 1 - integral (sec - tan) dm / A once it exceeds L / 2, which keeps
+its digits as the tube hangs. Where 1 - sin theta_tip underflows (loads of order
+10^4 Q_max on a soft tube) the hanging limit is returned, and below
+1 - sin theta_tip = 5e-7 the derivatives are those of that limit.
 The quadratures are Gauss-Legendre in pieces: in m on the unwrinkled part (graded
 geometrically towards the tip when theta_tip is close to pi/2), in
 u = sqrt(m - pi/2) on the wrinkling-onset side and v = sqrt(pi - m) on the collapse
@@ -172,6 +181,10 @@ GL_V_X, GL_V_W = np.polynomial.legendre.leggauss(N_V)
 SMALL_ANGLE = 1e-7
 """Below this tip angle the O(theta^2) correction is < 1e-14: the small-rotation result."""
 MAX_ITER = 200
+EPS_HANGING = 5e-7
+"""1 - sin theta_tip below which the derivatives are those of the hanging limit."""
+Z_VERTICAL = 690.0
+"""logit(sin theta_tip) beyond which 1 - sin theta_tip underflows: the hanging limit."""
 
 
 def _identity(fn):
@@ -240,12 +253,17 @@ def _k_and_c(m, cg, cp, gmode, pmode):
 
 
 @_jit
-def _add(out, k, kl, lam, wdm):
-    """Accumulate sec - 1, tan, S sec^3, S^2 sec^3, sec^3 at one node; False if sin >= 1."""
+def _add(out, k, kl, lam, eps1, wdm):
+    """Accumulate sec - 1, tan, S sec^3, S^2 sec^3, sec^3, sec - tan at a node; False if sin >= 1.
+
+    S = lambda (K_L - k) and 1 - S = eps1 + lambda k, eps1 = 1 - sin theta_tip given
+    to full relative precision (the tube near vertical needs it).
+    """
     s = lam * (kl - k)
     if s < 0.0:
         s = 0.0
-    one = (1.0 - s) * (1.0 + s)
+    oms = min(eps1 + lam * k, 1.0)
+    one = oms * (1.0 + s)
     if one <= 0.0:
         return False
     c = math.sqrt(one)
@@ -255,72 +273,73 @@ def _add(out, k, kl, lam, wdm):
     out[2] += wdm * s * sec3
     out[3] += wdm * s * s * sec3
     out[4] += wdm * sec3
+    out[5] += wdm * math.sqrt(oms / (1.0 + s))  # sec - tan, bounded as theta -> pi/2
     return True
 
 
 @_jit
-def _piece_m(out, a, b, kl, lam):
+def _piece_m(out, a, b, kl, lam, eps1):
     half, mid = 0.5 * (b - a), 0.5 * (b + a)
     x, w = GL_M_X, GL_M_W
     for j in range(N_M):
         m = mid + half * x[j]
-        if not _add(out, m * m / _TWO_PI, kl, lam, half * w[j]):
+        if not _add(out, m * m / _TWO_PI, kl, lam, eps1, half * w[j]):
             return False
     return True
 
 
 @_jit
-def _piece_u(out, a, b, kl, lam, cg):
+def _piece_u(out, a, b, kl, lam, eps1, cg):
     half, mid = 0.5 * (b - a), 0.5 * (b + a)
     x, w = GL_U_X, GL_U_W
     for j in range(N_U):
         u = mid + half * x[j]
-        if not _add(out, _k_u(u, cg), kl, lam, half * w[j] * 2.0 * u):
+        if not _add(out, _k_u(u, cg), kl, lam, eps1, half * w[j] * 2.0 * u):
             return False
     return True
 
 
 @_jit
-def _piece_v(out, a, b, kl, lam, cg, gmode):
+def _piece_v(out, a, b, kl, lam, eps1, cg, gmode):
     half, mid = 0.5 * (b - a), 0.5 * (b + a)
     x, w = GL_V_X, GL_V_W
     for j in range(N_V):
         v = mid + half * x[j]
-        if not _add(out, _k_v(v, cg, gmode), kl, lam, half * w[j] * 2.0 * v):
+        if not _add(out, _k_v(v, cg, gmode), kl, lam, eps1, half * w[j] * 2.0 * v):
             return False
     return True
 
 
 @_jit
-def _integrals(out, mb, kl, lam, cg, gmode):
+def _integrals(out, mb, kl, lam, eps1, cg, gmode):
     """Integrals over [0, mb] of the five sums of :func:`_add` into ``out``; False if infeasible.
 
-    ``kl`` is K(m_L), ``lam`` lambda; the pieces are those of the module docstring.
+    ``kl`` is K(m_L), ``lam`` lambda, ``eps1`` = 1 - lambda K(m_L); the pieces are those
+    of the module docstring.
     """
-    for i in range(5):
+    for i in range(6):
         out[i] = 0.0
     # unwrinkled part, graded towards the tip when 1 - sin theta_tip is small
     b = min(mb, _HALF_PI)
-    eps1 = 1.0 - lam * kl
     if eps1 <= 0.0:
         return False
     me = math.sqrt(_TWO_PI * eps1 / lam)
     a = 0.0
     if me < 0.25 * b:
-        if not _piece_m(out, 0.0, me, kl, lam):
+        if not _piece_m(out, 0.0, me, kl, lam, eps1):
             return False
         a = me
         while 2.0 * a < b:
-            if not _piece_m(out, a, 2.0 * a, kl, lam):
+            if not _piece_m(out, a, 2.0 * a, kl, lam, eps1):
                 return False
             a = 2.0 * a
-    if not _piece_m(out, a, b, kl, lam):
+    if not _piece_m(out, a, b, kl, lam, eps1):
         return False
     if mb <= _HALF_PI:
         return True
     # onset side in u
     ub = math.sqrt((min(mb, XI_SPLIT) - _HALF_PI) - 0.5 * PI_LO)
-    if not _piece_u(out, 0.0, ub, kl, lam, cg):
+    if not _piece_u(out, 0.0, ub, kl, lam, eps1, cg):
         return False
     if mb <= XI_SPLIT:
         return True
@@ -329,60 +348,156 @@ def _integrals(out, mb, kl, lam, cg, gmode):
     vb = math.sqrt(max((PI_HI - mb) + PI_LO, 0.0))
     if gmode == 0 and vb > 0.0:
         while 2.0 * vb < va:
-            if not _piece_v(out, vb, 2.0 * vb, kl, lam, cg, gmode):
+            if not _piece_v(out, vb, 2.0 * vb, kl, lam, eps1, cg, gmode):
                 return False
             vb = 2.0 * vb
-    return _piece_v(out, vb, va, kl, lam, cg, gmode)
+    return _piece_v(out, vb, va, kl, lam, eps1, cg, gmode)
+
+
+@_jit
+def _k_inverse(target, cg, cp, gmode, pmode):
+    """M with K(m) = target by safeguarded Newton (in u or v, the tables' variables).
+
+    Returns -1 where target >= K(pi) (finite under seed-eq8 only).
+    """
+    k_half = math.pi / 8.0  # K(pi/2) = (pi/2)^2 / (2 pi)
+    if target <= k_half:
+        return math.sqrt(_TWO_PI * target)
+    us = math.sqrt(0.5 * PI_HI - 0.5 * PI_LO)  # u = v = sqrt(pi/4) at XI_SPLIT
+    k_split = _k_u(us, cg)
+    if target < k_split:
+        lo, hi = 0.0, us
+        u = us * math.sqrt((target - k_half) / (k_split - k_half))
+        for _ in range(MAX_ITER):
+            m = _HALF_PI + u * u
+            k, c = _k_and_c(m, cg, cp, gmode, pmode)
+            f = k - target
+            if f > 0.0:
+                hi = u
+            else:
+                lo = u
+            d = m * c * 2.0 * u
+            step = f / d if d > 0.0 else 0.0
+            new = u - step
+            if not (lo < new < hi):
+                new = 0.5 * (lo + hi)
+            if abs(new - u) <= 2e-16 * us:
+                u = new
+                break
+            u = new
+        return _HALF_PI + u * u
+    if gmode != 0 and target >= _k_v(0.0, cg, gmode):
+        return -1.0
+    # collapse side: 1 / K is nearly linear in v (K ~ K_0 / v under eq. 1)
+    lo, hi = 0.0, us
+    v = us * k_split / target
+    for _ in range(MAX_ITER):
+        m = (PI_HI - v * v) + PI_LO
+        k, c = _k_and_c(m, cg, cp, gmode, pmode)
+        f = 1.0 / k - 1.0 / target
+        if f > 0.0:  # K too small: the root is at a smaller v (nearer collapse)
+            hi = v
+        else:
+            lo = v
+        d = 2.0 * v * m * c / (k * k)
+        step = f / d if d > 0.0 else 0.0
+        new = v - step
+        if not (lo < new < hi):
+            new = 0.5 * (lo + hi)
+        if abs(new - v) <= 2e-16 * v:
+            v = new
+            break
+        v = new
+    return (PI_HI - v * v) + PI_LO
 
 
 @_jit
 def _solve(A, beta, cg, cp, gmode, pmode, out):
-    """Solve (2) for m_L at (A, beta) into ``out``.
+    """Solve (2) at (A, beta) into ``out``.
 
     out = (m_L, y/L, sin theta_tip, delta/L, iterations, d(y/L)/dA, d(y/L)/dbeta), the
-    derivatives by implicit differentiation (module docstring).
+    derivatives by implicit differentiation (module docstring). The unknown is
+    z = logit(sin theta_tip), so that both sin theta_tip and 1 - sin theta_tip keep full
+    relative precision (a tube near vertical, or barely loaded); m_L = K^-1(sin / lambda).
 
     Returns False where the root reaches collapse first (law seed-eq8 only).
     """
     lam = beta / A
-    work = np.zeros(5)
-    lo, hi = 0.0, min(A, PI_HI)
-    m = hi
+    work = np.zeros(6)
+    mcap = min(A, PI_HI)  # m_L <= A: sec >= 1 in (2)
+    kcap, _ = _k_and_c(mcap, cg, cp, gmode, pmode)
     if gmode != 0 and A >= PI_HI:
         # seed-eq8: K(pi) is finite; if the arm at m_L = pi is still too short, collapsed
         kpi = _k_v(0.0, cg, gmode)
-        if _integrals(work, PI_HI, kpi, lam, cg, gmode) and PI_HI - A + work[0] < 0.0:
-            return False
-        m = math.nextafter(PI_HI, 0.0)
-        hi = m
+        if lam * kpi < 1.0:
+            ok = _integrals(work, PI_HI, kpi, lam, 1.0 - lam * kpi, cg, gmode)
+            if ok and PI_HI - A + work[0] < 0.0:
+                return False
+    smax = lam * kcap
+    zlo, zhi = -math.inf, math.inf
+    if smax < 1.0:
+        zhi = math.log(smax) - math.log1p(-smax)
+    s0 = min(smax, 0.999)
+    z = math.log(s0) - math.log1p(-s0)
     it = 0
+    m = mcap
+    vertical = False
+    sig, eps1, kl = s0, 1.0 - s0, s0 / lam
     for it in range(MAX_ITER):  # noqa: B007
-        kl, cl = _k_and_c(m, cg, cp, gmode, pmode)
-        ok = lam * kl < 1.0 and _integrals(work, m, kl, lam, cg, gmode)
-        if not ok:
-            hi = m
-            m = 0.5 * (lo + hi)
+        if z > 0.0:
+            e = math.exp(-z)
+            sig, eps1 = 1.0 / (1.0 + e), e / (1.0 + e)
+        else:
+            e = math.exp(z)
+            sig, eps1 = e / (1.0 + e), 1.0 / (1.0 + e)
+        kl = sig / lam
+        m = _k_inverse(kl, cg, cp, gmode, pmode)
+        if mcap < m <= mcap * (1.0 + 1e-12):  # K^-1(K(m_cap)) rounded past m_cap
+            m = mcap
+        ok = 0.0 <= m <= mcap and _integrals(work, m, kl, lam, eps1, cg, gmode)
+        if not ok:  # beyond the bound m_L <= min(A, pi): sin theta_tip too large
+            zhi = z
+            z = 0.5 * (zlo + zhi) if zlo > -math.inf else z - 2.0
             continue
         r = m - A + work[0]
         if r > 0.0:
-            hi = m
+            zhi = z
         else:
-            lo = m
-        step = r / (1.0 + lam * m * cl * work[2])
-        if abs(step) <= 4e-16 * m or hi - lo <= 4e-16 * hi:
+            zlo = z
+        _, cl = _k_and_c(m, cg, cp, gmode, pmode)
+        drds = 1.0 / (lam * m * cl) + work[2]  # dm_L / dsigma + dI0 / dsigma
+        step = r / (drds * sig * eps1)
+        if abs(r) <= 1e-15 * A or abs(step) <= 1e-15 or zhi - zlo <= 1e-15 * (1.0 + abs(z)):
             break
-        new = m - step
-        m = new if lo <= new <= hi else 0.5 * (lo + hi)
-    kl, cl = _k_and_c(m, cg, cp, gmode, pmode)
-    if not (lam * kl < 1.0 and _integrals(work, m, kl, lam, cg, gmode)):
-        m = lo  # the last feasible bracket end
-        kl, cl = _k_and_c(m, cg, cp, gmode, pmode)
-        _integrals(work, m, kl, lam, cg, gmode)
+        if r < 0.0 and z >= Z_VERTICAL:
+            # 1 - sin theta_tip below 1e-300: the tube hangs vertically to double precision
+            vertical = True
+            break
+        new = z - step
+        if not (zlo <= new <= zhi):
+            if zlo > -math.inf and zhi < math.inf:
+                new = 0.5 * (zlo + zhi)
+            elif zhi < math.inf:
+                new = zhi - 2.0
+            else:
+                new = zlo + 2.0
+        z = min(new, Z_VERTICAL)
+    _, cl = _k_and_c(m, cg, cp, gmode, pmode)
+    # y / L = I1 / A = 1 - integral (sec - tan) dm / A (A = integral sec dm): the second
+    # form keeps its digits when the tube hangs (I1 -> A); likewise the shortening
+    defl = work[1] / A if work[1] <= 0.5 * A else 1.0 - work[5] / A
     out[0] = m
-    out[1] = work[1] / A
-    out[2] = lam * kl
-    out[3] = work[0] / A
+    out[1] = defl
+    out[2] = sig
+    out[3] = work[0] / A if work[0] <= 0.5 * A else 1.0 - m / A
     out[4] = it + 1
+    if vertical or eps1 < EPS_HANGING:
+        # hanging from the root (theta_tip within 1e-3 rad of vertical): the implicit
+        # derivatives cancel between terms ~ 1 / (1 - sin theta_tip); use the limit
+        # y / L = 1 - D / A with D = integral (sec - tan) dm held fixed
+        out[5] = work[5] / (A * A)
+        out[6] = 0.0
+        return True
     # implicit differentiation of R = m + I0 - A = 0 with lambda = beta / A
     lk = lam * m * cl  # lambda K'(m_L)
     r_m = 1.0 + lk * work[2]  # dR/dm
@@ -607,7 +722,7 @@ def elastica_profile(
     cg, cp, gmode, pmode = _coefs(law)
     x_out = np.empty(s.shape)
     y_out = np.empty(s.shape)
-    work = np.zeros(5)
+    work = np.zeros(6)
     for j in np.ndindex(s.shape):
         q, ll = abs(float(Q[j])), float(L[j])
         A = q / float(p[j]) * (ll / float(R[j])) / float(R[j]) ** 2
@@ -626,14 +741,15 @@ def elastica_profile(
             x_out[j] = ll * (1.0 - r0)
             continue
         kl, _ = _k_and_c(ml, cg, cp, gmode, pmode)
-        _integrals(work, ml, kl, lam, cg, gmode)
+        eps1 = 1.0 - lam * kl
+        _integrals(work, ml, kl, lam, eps1, cg, gmode)
         tan_l = work[1]
         target = r0 * A
         m = min(r0 * ml, ml)
         lo, hi = 0.0, ml
         for _ in range(MAX_ITER):
             k, _c = _k_and_c(m, cg, cp, gmode, pmode)
-            _integrals(work, m, kl, lam, cg, gmode)
+            _integrals(work, m, kl, lam, eps1, cg, gmode)
             r = m + work[0] - target
             if r > 0:
                 hi = m
@@ -646,7 +762,7 @@ def elastica_profile(
                 break
             new = m - step
             m = new if lo <= new <= hi else 0.5 * (lo + hi)
-        _integrals(work, m, kl, lam, cg, gmode)
+        _integrals(work, m, kl, lam, eps1, cg, gmode)
         y_out[j] = ll * (tan_l - work[1]) / A
         x_out[j] = ll * (ml - m) / A
     sign = np.sign(Q)

@@ -255,12 +255,21 @@ def test_near_and_beyond_q_max_a_finite_steep_rise_without_limit_point():
     assert tip_deflection(Q_MAX, L, P, R, T, E) == np.inf
 
 
-def test_large_loads_hang_from_the_root():
-    q = Q_MAX * np.array([3.0, 10.0, 30.0])
-    e = elastica_tip(q, L, P, R, T, E)
-    assert (np.diff(e.tip_deflection) > 0).all() and (np.diff(e.tip_angle) > 0).all()
-    assert e.tip_deflection[-1] / L > 0.99
-    assert np.pi / 2 - e.tip_angle[-1] < 0.03
+@pytest.mark.parametrize("modulus", [E / 10, E, 10 * E])
+def test_large_loads_hang_from_the_root(modulus):
+    # y_tip < L, the tip angle < pi/2 and both increase with the load; as Q grows
+    # without bound the tube hangs from its root (y -> L, X(L) -> 0)
+    q = Q_MAX * np.array([3.0, 10.0, 30.0, 100.0, 1e3, 1e4])
+    e = elastica_tip(q, L, P, R, T, modulus)
+    assert (np.diff(e.tip_deflection) > 0).all() and (np.diff(e.tip_angle) >= 0).all()
+    assert (e.tip_deflection < L).all() and (e.horizontal_shortening < L).all()
+    assert e.tip_deflection[-1] / L > 0.999
+    assert np.pi / 2 - e.tip_angle[-1] < 0.01
+    # the length equation A = m_L + integral (sec - 1) dm holds at the returned root
+    a = q * L / (P * R**3)
+    d = elastica_dimensionless(a, P * L / (modulus * T))
+    residual = d["root_moment"] / a + d["shortening"] - 1
+    assert np.abs(residual).max() < 1e-12
 
 
 def test_a_stiffer_wall_recovers_the_small_rotation_hinge():
