@@ -28,6 +28,11 @@ from 4 g; Q_max is 19.0 g there), one sweep per specimen:
 - the collapsed step is recorded with ``collapsed = 1`` and no deflection, and
   ends the sweep.
 
+Each sweep is run by :func:`evertcal.datasets.sweep_sim.simulate_sweep`, the
+simulator of the synthetic generator too. SBC's own are the draws from the
+model's priors, the wrinkle scale (the model's smooth maximum s_s, where the
+generator's stated law has max(1, f)) and the SI table.
+
 ``collapse_law="load"``
     collapse_factor[m, c] ~ ``PRIORS["collapse_factor"]``, collapse_scatter ~
     ``PRIORS["collapse_scatter"]``, log f_s ~ Normal(log collapse_factor,
@@ -125,7 +130,7 @@ import pandas as pd
 from scipy import stats
 
 from ..datasets.schema import STANDARD_GRAVITY
-from ..forward import collapse_load, tip_deflection
+from ..datasets.sweep_sim import Tube, moment_fraction, simulate_sweep
 from .draws import smoothmax1
 from .model import THRESHOLD_RESOLUTION, Settings
 from .priors import PRIORS
@@ -257,7 +262,7 @@ class Design:
 
     def moment_fractions(self) -> np.ndarray:
         """Q L / (pi p R^3) of each step, computed as the collapse brackets are."""
-        return self.loads() / collapse_load(self.length, self.pressure, self.radius)
+        return moment_fraction(self.loads(), self.length, self.pressure, self.radius)
 
     def settings(self) -> Settings:
         """Model settings that fit this design.
@@ -355,19 +360,15 @@ def simulate(design: Design, params: dict, rng: np.random.Generator):
     accepted : bool
         :func:`accepts` of the table (a function of the data alone).
     """
-    loads, frac = design.loads(), design.moment_fractions()
+    loads = design.loads()
     L, p, R, t = design.length, design.pressure, design.radius, design.thickness
     rows = []
     for sp in params["specimens"]:
-        model_y = tip_deflection(loads, L, p * sp["scale"], R, t, sp["modulus"])
-        if design.collapse_law == "load":
-            hit = frac >= sp["collapse_factor"]
-        else:
-            hit = model_y >= sp["threshold"]
-        k = int(np.argmax(hit)) if hit.any() else len(loads)
-        noise = rng.normal(0.0, params["sigma"], size=k)
-        for j in range(min(k + 1, len(loads))):
-            down = j == k
+        law = sp.get("collapse_factor"), sp.get("threshold")  # one of them is None
+        tube = Tube(R, t, sp["modulus"], *law, wrinkle_scale=sp["scale"])
+        out = simulate_sweep(tube, loads, L, p, noise_sd=params["sigma"], rng=rng)
+        for j in range(out.held + out.collapsed):
+            down = j == out.held
             rows.append(
                 {
                     "material": design.material,
@@ -380,7 +381,7 @@ def simulate(design: Design, params: dict, rng: np.random.Generator):
                     "pressure_Pa": p,
                     "radius_m": R,
                     "thickness_m": t,
-                    "tip_deflection_m": np.nan if down else float(model_y[j] + noise[j]),
+                    "tip_deflection_m": np.nan if down else float(out.measured[j]),
                     "collapsed": int(down),
                 }
             )

@@ -11,6 +11,8 @@ here, at the boundary, and nowhere else.
   collapse observation.
 - :func:`reported`: the seed paper's conditions and summary numbers with
   their sources.
+- :func:`.sweep_sim.simulate_sweep`: one :class:`.sweep_sim.Tube` swept until
+  it collapses, the simulator behind :func:`generate` and the calibration's SBC.
 - :func:`generate`: seeded synthetic scenes with ground truth;
   :func:`load_default` / :func:`default_path` give the bundled default data.
 """

@@ -92,6 +92,12 @@ the root and stays propped on the obstacle: the markers then lie on the
 straight line from root to tip (the seed's straight-line model), and the step
 is marked collapsed.
 
+Each sweep is run by :func:`.sweep_sim.simulate_sweep` (shared with the SBC of
+:mod:`evertcal.calib.sbc`) on the specimen's :class:`.sweep_sim.Tube`, whose
+deflection law and collapse criterion the profile and obstacle steps use too;
+what is the generator's own is the truth it draws, the step plans, and the
+recorded units and rounding.
+
 The truth dictionary (``default_truth.json``) holds the settings, the
 conditions, the population values and every specimen's draws: its modulus
 factor, collapse law and parameter, wrinkle scale (f for straight tubes, 1
@@ -108,14 +114,10 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, stats
 
-from ..forward import (
-    deflection_factor,
-    deflection_profile,
-    load_from_tip_deflection,
-    tip_deflection,
-)
+from ..forward import deflection_factor, load_from_tip_deflection
 from . import seed as _seed
 from .schema import to_si
+from .sweep_sim import Tube, simulate_sweep
 
 __all__ = [
     "COLUMNS",
@@ -205,23 +207,13 @@ class _Specimen:
         self.factor = value if law == "load" else None
         self.threshold = value if law == "displacement" else None
         self.wrinkle_scale = self.factor if construction == "straight" else 1.0
-
-    def tip(self, Q, L, p):
-        """True tip deflection (m) under this specimen's deflection law."""
-        return tip_deflection(
-            Q, L, self.wrinkle_scale * p, self.radius, self.thickness, self.modulus
-        )
-
-    def profile(self, x, Q, L, p):
-        return deflection_profile(
-            x, Q, L, self.wrinkle_scale * p, self.radius, self.thickness, self.modulus
-        )
+        self.tube = Tube(radius, thickness, self.modulus, self.factor, self.threshold,
+                         self.wrinkle_scale)  # fmt: skip
+        self.tip, self.profile = self.tube.tip, self.tube.profile  # the deflection law
 
     def collapses(self, Q, L, p, tip=None) -> bool:
         """Whether the tube collapses at this condition (tip: the true tip deflection)."""
-        if self.law == "load":
-            return bool(Q * L >= self.factor * np.pi * p * self.radius**3)
-        return bool((self.tip(Q, L, p) if tip is None else tip) >= self.threshold)
+        return bool(self.tube.collapses(Q, L, p, tip))
 
     def implied_factor(self, Q, L, p, swept: str) -> float:
         """Collapse factor at which this specimen's collapse happens, sweeping ``swept``."""
@@ -297,18 +289,18 @@ def _si(load_g, length_m, pressure_kpa):
 
 def _sweep(sp, plan, rng, rows, info):
     """A load, length or pressure sweep: one row per step, until collapse."""
-    swept = _SHORT[sp.scene]
-    for step, (load_g, length_m, pressure_kpa) in enumerate(plan):
-        Q, L, p = _si(load_g, length_m, pressure_kpa)
-        y = float(sp.tip(Q, L, p))
-        if sp.collapses(Q, L, p, tip=y):
-            rows.append(_row(sp, step, load_g, length_m, pressure_kpa, True))
-            info["collapsed_at_step"] = step
-            info["implied_collapse_factor"] = sp.implied_factor(Q, L, p, swept)
-            return
-        measured = round((y + rng.normal(0.0, TIP_NOISE_SD)) * 1e3, 2)
-        rows.append(_row(sp, step, load_g, length_m, pressure_kpa, False, tip_mm=measured))
-    raise RuntimeError(f"{sp.name} never collapsed; extend the step plan")  # pragma: no cover
+    g, L, kpa = (np.array(c, dtype=float) for c in zip(*plan, strict=True))
+    Q, p = to_si(g, "load", "g"), to_si(kpa, "pressure", "kPa")
+    out = simulate_sweep(sp.tube, Q, L, p, noise_sd=TIP_NOISE_SD, rng=rng)
+    for step in range(out.held):
+        measured = round(float(out.measured[step]) * 1e3, 2)
+        rows.append(_row(sp, step, *plan[step], False, tip_mm=measured))
+    if not out.collapsed:  # pragma: no cover
+        raise RuntimeError(f"{sp.name} never collapsed; extend the step plan")
+    k = out.held
+    rows.append(_row(sp, k, *plan[k], True))
+    info["collapsed_at_step"] = k
+    info["implied_collapse_factor"] = sp.implied_factor(Q[k], L[k], p[k], _SHORT[sp.scene])
 
 
 def _markers(length_m: float, spacing_cm: float) -> np.ndarray:
@@ -351,11 +343,10 @@ def _obstacle(sp, length_m, pressure_kpa, tips_mm, spacing_cm, rng, rows, info):
     for step, tip_mm in enumerate(tips_mm):
         delta = float(to_si(tip_mm, "tip_deflection", "mm"))
         Q = float(load_from_tip_deflection(delta, L, s * p, R, t, E))
+        buckled = sp.collapses(Q, L, p, tip=delta)
         if sp.law == "load":
-            buckled = Q * L >= sp.factor * np.pi * p * R**3
             q_buckle = sp.factor * np.pi * p * R**3 / L
         else:
-            buckled = delta >= sp.threshold
             q_buckle = float(load_from_tip_deflection(sp.threshold, L, p, R, t, E))
         pos_cm = _markers(length_m, spacing_cm)
         x = to_si(pos_cm, "position", "cm")

@@ -7,7 +7,16 @@ import importlib
 
 import pytest
 
-MODULES = ["schema", "loader", "intervals", "seed", "synthetic", "bundled", "errors"]
+MODULES = [
+    "schema",
+    "loader",
+    "intervals",
+    "seed",
+    "synthetic",
+    "sweep_sim",
+    "bundled",
+    "errors",
+]
 
 
 @pytest.mark.parametrize("name", MODULES)
