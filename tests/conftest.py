@@ -4,9 +4,13 @@ Also the helpers that both the library tests under tests/calib and the command-l
 tests under tests/cli need (test modules cannot import each other or this file): the
 sweeps' dask client and in-memory reference, calibration rows for a hand-made run, and
 fake SBC replications.
+
+And a guard: a test not marked ``slow`` fails if it, or any of its fixtures, calls a
+sampler (:data:`SAMPLERS`), so that ``pytest -m "not slow"`` never samples.
 """
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -149,3 +153,94 @@ def _fake_sbc_results(design, ranks_of, n=24):
 def fake_sbc_results():
     """``(design, ranks_of, n=24) -> replications``: SBC results with ranks from ranks_of."""
     return _fake_sbc_results
+
+
+# --- no sampling outside slow tests -----------------------------------------------------------
+#
+# `pytest -m "not slow"` must not sample at all. For every test not marked slow, the samplers'
+# entry points fail the test, whether the test or one of its fixtures (of any scope) calls them.
+# The entry points are patched when their module is first imported (importing nutpie costs
+# about 3 s, so a session that never uses it should not pay for it), and each wrapper asks
+# which test is running: a module-scoped fixture is set up inside its first test.
+
+SAMPLERS = {
+    "pymc": ("sample", "sample_smc", "fit"),
+    "pymc.variational.inference": ("Inference.fit",),  # pm.ADVI(...).fit, and pm.fit's core
+    "nutpie": ("sample",),
+}
+"""Sampler entry points (module: attributes) that a test not marked slow may not call."""
+
+_RUNNING: dict = {"item": None}
+
+
+def _refuse(module: str, attr: str, original):
+    import functools
+
+    @functools.wraps(original)
+    def guarded(*args, **kwargs):
+        item = _RUNNING["item"]
+        if item is not None and item.get_closest_marker("slow") is None:
+            pytest.fail(
+                f"{item.nodeid} is not marked slow but calls {module}.{attr} (directly or "
+                "through a fixture): mark it @pytest.mark.slow if it must sample, or give it "
+                "a sample-free fixture such as evertcal.testing.hand_run",
+                pytrace=True,
+            )
+        return original(*args, **kwargs)
+
+    guarded.__sampling_guard__ = True
+    return guarded
+
+
+def _guard_module(name: str) -> None:
+    module = sys.modules[name]
+    for path in SAMPLERS[name]:
+        *owner_path, attr = path.split(".")
+        owner = module
+        for part in owner_path:
+            owner = getattr(owner, part)
+        original = getattr(owner, attr)
+        if not getattr(original, "__sampling_guard__", False):
+            setattr(owner, attr, _refuse(name, path, original))
+
+
+class _GuardOnImport:
+    """A meta-path finder that lets a sampler module import as usual, then guards it."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name not in SAMPLERS:
+            return None
+        for finder in sys.meta_path:
+            if finder is self or not hasattr(finder, "find_spec"):
+                continue
+            spec = finder.find_spec(name, path, target)
+            if spec is not None and spec.loader is not None:
+                run = spec.loader.exec_module
+
+                def exec_module(module, run=run, name=name):
+                    run(module)
+                    _guard_module(name)
+
+                spec.loader.exec_module = exec_module
+                return spec
+        return None
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _no_sampling_unless_slow():
+    finder = _GuardOnImport()
+    sys.meta_path.insert(0, finder)
+    for name in SAMPLERS:
+        if name in sys.modules:
+            _guard_module(name)
+    yield
+    sys.meta_path.remove(finder)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _RUNNING["item"] = item
+    try:
+        return (yield)
+    finally:
+        _RUNNING["item"] = None
