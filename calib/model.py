@@ -76,6 +76,7 @@ import numpy as np
 import xarray as xr
 
 from ..datasets.intervals import collapse_intervals
+from . import physics
 from .likelihood import interval_logp
 from .priors import PRIORS
 
@@ -97,6 +98,7 @@ SMOOTH = 0.005  # width of smoothmax(1, f): s = 1 + SMOOTH softplus((f - 1) / SM
 XI_CAP = np.pi * (1.0 - 1e-9)  # predictions are evaluated at most here: finite, huge
 UNBOUNDED_STEP = 0.05  # scale of f_s - a for specimens with no upper bound on f_s
 THRESHOLD_RESOLUTION = 0.05  # log-scale resolution of a collapse displacement (2 mm in 40)
+SELF_WEIGHT = ("off", "data")  # w = 0 in the model, or the dataset's weight_per_length
 
 
 @dataclass(frozen=True)
@@ -109,6 +111,9 @@ class Settings:
     threshold_resolution: float = THRESHOLD_RESOLUTION
     threshold_constructions: tuple[str, ...] = ("everted",)
     noise_groups: str = "group"
+    self_weight: str = "off"
+    pressure_accuracy: float = 0.0
+    radius_accuracy: float = 0.0
 
     def __post_init__(self):
         cons = self.threshold_constructions
@@ -133,6 +138,13 @@ class Settings:
             )
         if self.law not in ("comer", "seed-eq8"):
             raise ValueError(f"law must be 'comer' or 'seed-eq8', got {self.law!r}")
+        # physics options (self-weight, errors in variables): see calib/physics.py
+        if self.self_weight not in SELF_WEIGHT:
+            raise ValueError(f"self_weight must be one of {SELF_WEIGHT}, got {self.self_weight!r}")
+        for name, unit in (("pressure_accuracy", "Pa"), ("radius_accuracy", "m")):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0 {unit}, got {v!r}")
 
     def to_dict(self) -> dict:
         """The settings as a plain dict."""
@@ -177,11 +189,20 @@ class ModelData:
         return out
 
 
+def _weight(ds: xr.Dataset) -> np.ndarray:
+    """The rows' self-weight w in N/m (0 where the dataset has no such variable)."""
+    if "weight_per_length" in ds:
+        return np.nan_to_num(ds["weight_per_length"].values.astype(float), nan=0.0)
+    return np.zeros(ds.sizes["obs"])
+
+
 def _conditions(ds: xr.Dataset, idx: np.ndarray) -> dict:
-    return {
+    out = {
         k: ds[k].values[idx].astype(float)
         for k in ("load", "length", "pressure", "radius", "thickness")
     }
+    out["weight"] = _weight(ds)[idx]
+    return out
 
 
 def prepare(ds: xr.Dataset) -> ModelData:
@@ -313,6 +334,16 @@ def prepare(ds: xr.Dataset) -> ModelData:
         for end in ("held", "collapsed"):
             for k in ("load", "length", "pressure", "radius", "thickness"):
                 term[f"{k}_{end}"] = np.nan_to_num(c[f"{k}_{end}"].values, nan=1.0)
+            rows = c[f"{end}_obs"].values.astype(int)
+            term[f"weight_{end}"] = np.where(rows >= 0, _weight(ds)[np.maximum(rows, 0)], 0.0)
+        # the root moment Q L + w L^2 / 2 as a fraction of pi p R^3 (Settings.self_weight)
+        for end, key, present, absent in (
+            ("held", "lo", term["has_lo"], 0.0),
+            ("collapsed", "hi", term["has_hi"], np.inf),
+        ):
+            sag = term[f"weight_{end}"] * term[f"length_{end}"] ** 2 / 2.0
+            sag = sag / (np.pi * term[f"pressure_{end}"] * term[f"radius_{end}"] ** 3)
+            term[f"{key}_weighted"] = np.where(present, term[key] + sag, absent)
         data.collapse = term
         step = ds["step"].values
         for i in range(term["n"]):
@@ -422,6 +453,8 @@ def build_model(data: ModelData, settings: Settings, functions=None):
         deflection_factor, slope_factor = functions
 
     law = settings.law
+    data = physics.weighted_data(data, settings)
+    weighted = settings.self_weight == "data"
     with pm.Model(coords=data.coords()) as model:
         if np.isfinite(data.tensile).all():
             ratio = PRIORS["modulus_ratio"].pymc("modulus_ratio", dims="material")
@@ -476,7 +509,9 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 return sigma[data.spec_material[sp], data.spec_construction[sp]]
             return sigma[data.spec_material[sp]]
 
-        def tip_mean(sp, q, length, p, r, t):
+        def tip_mean(sp, q, length, p, r, t, w):
+            if weighted:  # y(Q, w) - y(0, w) at pressure p s (calib/physics.py)
+                return physics.weighted_tip_mean(q, length, p, r, t, w, e_s[sp], scale_s[sp], law)
             zeta = pt.minimum(q * length / (p * r**3) / scale_s[sp], XI_CAP)
             pref = q * length**3 / (3 * np.pi * e_s[sp] * t * r**3)
             return pref * deflection_factor(zeta, law), zeta
@@ -484,7 +519,13 @@ def build_model(data: ModelData, settings: Settings, functions=None):
         if data.tip:
             d = data.tip
             mu, _ = tip_mean(
-                d["spec"], d["load"], d["length"], d["pressure"], d["radius"], d["thickness"]
+                d["spec"],
+                d["load"],
+                d["length"],
+                d["pressure"],
+                d["radius"],
+                d["thickness"],
+                d["weight"],
             )
             pm.Normal(
                 "tip",
@@ -624,7 +665,7 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 for end, present in (("held", c["has_lo"]), ("collapsed", c["has_hi"])):
                     cond = (
                         c[f"{k}_{end}"][idx]
-                        for k in ("load", "length", "pressure", "radius", "thickness")
+                        for k in ("load", "length", "pressure", "radius", "thickness", "weight")
                     )
                     # capped at XI_CAP the deflection is huge but finite, so a collapse at the
                     # model's own hinge is certain without a jump in the log-density

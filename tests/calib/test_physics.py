@@ -1,0 +1,189 @@
+"""Physics options of the model: self-weight in the tip and collapse terms."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytensor
+import pytest
+import xarray as xr
+from scipy import stats
+
+from evertcal import forward
+from evertcal.calib import likelihood as lk
+from evertcal.calib.fit import run_settings
+from evertcal.calib.model import SMOOTH, Settings, build_model, prepare
+from evertcal.datasets import load_default
+from evertcal.datasets.intervals import collapse_intervals
+
+SWEEPS = ["load_sweep", "length_sweep", "pressure_sweep"]
+W = 0.07  # N/m: two layers of 50.8 um LDPE (issue 11, section 1)
+EXACT_RTOL = 1e-12  # the same numbers by two routes: rounding only
+
+
+@pytest.fixture(scope="module")
+def sweeps():
+    ds = load_default()
+    return ds.isel(obs=np.flatnonzero(np.isin(ds["scene"].values, SWEEPS)))
+
+
+@pytest.fixture(scope="module")
+def weighted(sweeps):
+    ds = sweeps.copy()
+    # a different w per construction, so that a mixed-up row would show
+    w = np.where(ds["construction"].values.astype(str) == "everted", W, W / 2)
+    ds["weight_per_length"] = ("obs", w)
+    return ds
+
+
+def _point(model, seed=1):
+    rng = np.random.default_rng(seed)
+    point = model.initial_point()
+    return {k: v + rng.normal(0, 0.1, v.shape) for k, v in point.items()}
+
+
+def _values(model, names, point):
+    outs = model.replace_rvs_by_values([model[n] for n in names])
+    fn = pytensor.function(model.value_vars, outs, on_unused_input="ignore")
+    return fn(**point)
+
+
+def test_weight_zero_is_todays_model(sweeps):
+    data = prepare(sweeps)
+    assert not np.any(data.tip["weight"])
+    off, on = build_model(data, Settings()), build_model(data, Settings(self_weight="data"))
+    point = _point(off)
+    np.testing.assert_allclose(on.compile_logp()(point), off.compile_logp()(point), rtol=EXACT_RTOL)
+    g_on, g_off = on.compile_dlogp()(point), off.compile_dlogp()(point)
+    np.testing.assert_allclose(g_on, g_off, rtol=1e-10, atol=1e-10 * np.abs(g_off).max())
+
+
+def test_self_weight_off_ignores_the_datas_weight(sweeps, weighted):
+    a = build_model(prepare(sweeps), Settings())
+    b = build_model(prepare(weighted), Settings())
+    point = _point(a)
+    assert a.compile_logp()(point) == pytest.approx(b.compile_logp()(point), rel=EXACT_RTOL)
+
+
+def test_weighted_tip_term_equals_forward_with_weight(weighted):
+    data = prepare(weighted)
+    model = build_model(data, Settings(self_weight="data"))
+    point = _point(model)
+    f_s, log_e, sigma = _values(
+        model, ["specimen_collapse_factor", "specimen_log_modulus", "sigma"], point
+    )
+    scale = 1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH)
+    t, sp = data.tip, data.tip["spec"]
+    mu = forward.tip_deflection(
+        t["load"],
+        t["length"],
+        t["pressure"] * scale[sp],
+        t["radius"],
+        t["thickness"],
+        np.exp(log_e[sp]),
+        weight_per_length=t["weight"],
+    )
+    assert np.all(t["weight"] > 0)
+    sd = sigma[data.spec_material[sp], data.spec_construction[sp]]
+    logps = model.point_logps(point, round_vals=14)
+    want = stats.norm.logpdf(t["y"], mu, sd).sum()
+    np.testing.assert_allclose(logps["tip"], want, rtol=1e-10)
+    # and it differs from the weightless term by more than rounding
+    y0 = forward.tip_deflection(
+        t["load"], t["length"], t["pressure"] * scale[sp], t["radius"], t["thickness"],
+        np.exp(log_e[sp]),
+    )  # fmt: skip
+    assert abs(stats.norm.logpdf(t["y"], y0, sd).sum() - want) > 1.0
+
+
+def test_weighted_collapse_bracket_is_the_root_moment(weighted):
+    data = prepare(weighted)
+    model = build_model(data, Settings(self_weight="data"))
+    c = data.collapse
+    # independent: (Q L + w L^2 / 2) / (pi p R^3) at the last held and the collapsed step
+    ci = collapse_intervals(weighted)
+    for end, key in (("held", "lo_weighted"), ("collapsed", "hi_weighted")):
+        obs = ci[f"{end}_obs"].values
+        i = obs[obs >= 0]
+        q, L = weighted["load"].values[i], weighted["length"].values[i]
+        p, R = weighted["pressure"].values[i], weighted["radius"].values[i]
+        w = weighted["weight_per_length"].values[i]
+        want = (q * L + w * L * L / 2) / (np.pi * p * R**3)
+        np.testing.assert_allclose(c[key][obs >= 0], want, rtol=1e-14)
+    point = _point(model)
+    cf, scatter, ll, f_s = _values(
+        model,
+        ["collapse_factor", "collapse_scatter", "collapse_loglik", "specimen_collapse_factor"],
+        point,
+    )
+    sp = c["spec"]
+    group = cf[data.spec_material[sp], data.spec_construction[sp]]
+    np.testing.assert_allclose(
+        ll, lk.interval_logp_np(c["lo_weighted"], c["hi_weighted"], group, scatter), rtol=1e-10
+    )
+    lo = np.zeros(len(data.specimens))
+    lo[sp] = c["lo_weighted"]
+    assert np.all(f_s > lo)  # every specimen's factor lies above its weighted held moment
+
+
+def test_weighted_logp_gradient_equals_finite_differences(weighted):
+    model = build_model(prepare(weighted), Settings(self_weight="data"))
+    point = _point(model, seed=4)
+    logp, dlogp = model.compile_logp(), model.compile_dlogp()
+    names = [v.name for v in model.value_vars]
+    sizes = [int(np.prod(point[n].shape)) for n in names]
+    flat = np.concatenate([np.ravel(point[n]) for n in names])
+    grad = dlogp(point)
+
+    def at(x):
+        out, k = {}, 0
+        for n, s in zip(names, sizes, strict=True):
+            out[n] = x[k : k + s].reshape(point[n].shape)
+            k += s
+        return logp(out)
+
+    rng = np.random.default_rng(0)
+    h = 1e-6
+    for _ in range(4):  # directional derivatives along random directions
+        u = rng.normal(size=flat.size)
+        u /= np.linalg.norm(u)
+        fd = (at(flat + h * u) - at(flat - h * u)) / (2 * h)
+        # central difference: rounding eps |logp| / h ~ 1e-6 relative at |logp| ~ 1e4
+        assert fd == pytest.approx(grad @ u, rel=1e-5, abs=1e-3)
+
+
+def test_weighted_markers_are_refused(weighted):
+    ds = load_default()
+    prof = ds.isel(obs=np.flatnonzero(ds["scene"].values == "profile")).copy()
+    prof["weight_per_length"] = prof["weight_per_length"] * 0 + W
+    with pytest.raises(ValueError, match="profile term's rows have weight_per_length > 0"):
+        build_model(prepare(prof), Settings(self_weight="data"))
+    build_model(prepare(prof), Settings())  # the weightless model still builds
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"self_weight": "on"}, "self_weight must be one of"),
+        ({"pressure_accuracy": -1.0}, "pressure_accuracy must be a finite number >= 0 Pa"),
+        ({"radius_accuracy": float("nan")}, "radius_accuracy must be a finite number >= 0 m"),
+    ],
+)
+def test_physics_settings_reject_bad_values(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Settings(**kwargs)
+
+
+def test_a_run_saved_before_the_physics_options_still_loads():
+    old = {
+        "collapse_law": "load",
+        "law": "comer",
+        "specimen_modulus": True,
+        "threshold_resolution": 0.05,
+        "threshold_constructions": ["everted"],
+        "noise_groups": "group",
+    }
+    tree = xr.DataTree(xr.Dataset(attrs={"settings": json.dumps(old)}))
+    s = run_settings(tree)
+    assert (s.self_weight, s.pressure_accuracy, s.radius_accuracy) == ("off", 0.0, 0.0)
