@@ -8,6 +8,12 @@ the 3-parameter tip-deflection model of :func:`evertcal.testing.tip_model` on
 directory (``PYTENSOR_FLAGS=base_compiledir=<new dir>``), "warm" ones in a
 second fresh process that reuses it (PyTensor's on-disk numba cache), so
 both include no in-process caching.
+
+``self_weight_cost()`` (also in ``measure()``'s result, key ``self_weight``) times
+the calibration model's logp + gradient on the bundled sweeps with self-weight
+on (``Settings(self_weight="data")``, w = 0.07 N/m on every row: the weighted Op
+of :mod:`evertcal.calib.weight_ops`) against the same model weightless (the
+universal Ops), in one process, alternating, and reports the ratio.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ import numpy as np
 
 from ..testing import synthetic_tip_data, tip_model
 
-__all__ = ["measure"]
+__all__ = ["measure", "self_weight_cost"]
 
 # --------------------------------------------------------------------------- measurement
 
@@ -55,6 +61,52 @@ def _time_logp_dlogp(model, reps: int = 20000) -> dict:
         "compile_logp_and_dlogp_s": compile_s,
         "logp_plus_dlogp_us": both_us,
         "logp_dlogp_function_us": fused_us,
+    }
+
+
+def self_weight_cost(reps: int = 2000, rounds: int = 5, weight: float = 0.07) -> dict:
+    """The logp + gradient time of the calibration model with and without self-weight.
+
+    Both models are built from the bundled load, length and pressure sweeps; the
+    weighted one has ``weight`` N/m on every row. ``rounds`` alternating timings of
+    ``reps`` evaluations each; the ratio is of the medians, so a burst of load on the
+    shared machine moves both.
+    """
+    from ..calib.model import Settings, build_model, prepare
+    from ..datasets import load_default
+
+    ds = load_default()
+    ds = ds.isel(
+        obs=np.flatnonzero(
+            np.isin(ds["scene"].values, ["load_sweep", "length_sweep", "pressure_sweep"])
+        )
+    )
+    heavy = ds.copy()
+    heavy["weight_per_length"] = ("obs", np.full(ds.sizes["obs"], weight))
+    fns = {}
+    for name, data, settings in (
+        ("weightless", ds, Settings()),
+        ("self_weight", heavy, Settings(self_weight="data")),
+    ):
+        model = build_model(prepare(data), settings)
+        f = model.logp_dlogp_function(ravel_inputs=True)
+        x = np.concatenate([np.ravel(model.initial_point()[v.name]) for v in f._grad_vars])
+        f(x)
+        fns[name] = (f, x)
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(rounds):
+        for name, (f, x) in fns.items():
+            t0 = time.perf_counter()
+            for _ in range(reps):
+                f(x)
+            times[name].append((time.perf_counter() - t0) / reps * 1e6)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    return {
+        "tip_rows": int(prepare(ds).tip["n"]),
+        "weight_per_length_N_m": weight,
+        "weightless_logp_dlogp_us": med["weightless"],
+        "self_weight_logp_dlogp_us": med["self_weight"],
+        "ratio": med["self_weight"] / med["weightless"],
     }
 
 
@@ -195,4 +247,5 @@ def measure(
             cold = _run_child(d, task, **kw)
             warm = _run_child(d, task, **kw)
         out[task] = {"cold": cold, "warm": warm}
+    out["self_weight"] = self_weight_cost()
     return out

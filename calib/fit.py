@@ -6,7 +6,9 @@ A run is an ArviZ ``xarray.DataTree`` with the groups ``posterior``,
 ``sample_stats`` and ``evertcal_data`` (the calibration data itself, for
 reports and predictions). Its attributes hold the evertcal version, the model
 settings, the data file's name and SHA-256, the sampler settings, the rows left
-out with their reasons, and a UTC timestamp; :func:`load_run` checks them.
+out with their reasons, the physics record (``physics``: which loads, geometry,
+error models and discrepancy the model had, :mod:`evertcal.calib.physics`), and a
+UTC timestamp; :func:`load_run` checks them.
 
 Besides NUTS (``sampler="nutpie"`` or ``"pymc"``), :func:`calibrate` runs the
 approximate methods of :mod:`evertcal.calib.approx` (``"laplace"``, ``"advi"``,
@@ -38,6 +40,7 @@ import xarray as xr
 from ..atomic import atomic_path
 from . import approx
 from .model import ModelData, Settings, build_model, prepare
+from .physics import record as physics_record
 
 __all__ = [
     "KEY_PARAMETERS",
@@ -205,6 +208,7 @@ def calibrate(
             "data_sha256": str(ds.attrs.get("sha256", "")),
             "sampler": json.dumps(record),
             "excluded_rows": json.dumps(data.excluded),
+            "physics": json.dumps(physics_record(settings, ds)),
             "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         }
     )

@@ -22,6 +22,18 @@ With self-weight on (M(x) = Q x + w x^2 / 2, :mod:`evertcal.forward.weight`):
   fraction of pi p R^3 (collapse when it reaches the collapse moment f pi p R^3);
 - the displacement law's threshold ends are the weighted deflections.
 
+The physics record
+------------------
+:func:`record` states, in words, which physics a run was fitted with: loads (the
+tip load; self-weight on with its range of w, or neglected), geometry (small
+rotation unless a geometry option says otherwise), error models (the iid noise
+groups; the errors-in-variables of pressure and radius) and discrepancy (none
+unless a discrepancy option says otherwise). :func:`evertcal.calib.fit.calibrate`
+saves it with the run (``attrs["physics"]``); :func:`run_record` reads it, or
+rebuilds it from the saved settings and data of a run written before it existed.
+The geometry and discrepancy entries read ``Settings.geometry`` and
+``Settings.discrepancy`` when those options exist.
+
 The slope, profile-marker and obstacle terms are weightless only: a dataset
 with w > 0 on their rows raises ``ValueError`` under ``"data"`` rather than
 fitting them with the wrong physics.
@@ -38,7 +50,10 @@ import dataclasses
 
 import numpy as np
 
-__all__ = ["weighted_data", "weighted_tip_mean"]
+__all__ = ["describe", "record", "run_record", "weighted_data", "weighted_tip_mean"]
+
+PHYSICS_COLUMNS = ("loads", "geometry", "error_models", "discrepancy")
+"""The physics record's entries: one column each of the report's physics table."""
 
 
 def weighted_data(data, settings):
@@ -85,3 +100,90 @@ def weighted_tip_mean(q, length, p, r, t, w, e, scale, law):
     k = pt.switch(tot > XI_CAP, XI_CAP / tot, 1.0)
     f = weighted_deflection(a * k, b * k, law)
     return scale * p * length**2 / (e * t * k) * f, tot * k
+
+
+def _weight_range(ds) -> tuple[float, float]:
+    if ds is None or "weight_per_length" not in ds:
+        return 0.0, 0.0
+    w = np.nan_to_num(np.asarray(ds["weight_per_length"].values, dtype=float), nan=0.0)
+    return (float(w.min()), float(w.max())) if w.size else (0.0, 0.0)
+
+
+def _loads(settings, ds) -> str:
+    lo, hi = _weight_range(ds)
+    source = "" if ds is None else str(ds.attrs.get("self_weight", ""))
+    if settings.self_weight == "data" and hi > 0:
+        span = f"{hi:.4g} N/m" if lo == hi else f"{lo:.4g} to {hi:.4g} N/m"
+        how = f", {source}" if source else ""
+        return f"tip load; self-weight on (w = {span}{how}), deflections from the sagging state"
+    if hi > 0:
+        return (
+            f"tip load; self-weight neglected (w = 0 in the model, though the data give "
+            f"up to {hi:.4g} N/m)"
+        )
+    return "tip load; self-weight neglected (w = 0: the data give no weight per length)"
+
+
+def _geometry(settings) -> str:
+    geometry = getattr(settings, "geometry", None)
+    if geometry in (None, "", "small-rotation", "small_rotation"):
+        return "small rotation (eq. 1 of the seed)"
+    return str(geometry)
+
+
+def _error_models(settings) -> str:
+    noise = (
+        "iid Normal noise per material x construction"
+        if settings.noise_groups == "group"
+        else "iid Normal noise per material"
+    )
+    eiv = []
+    if settings.pressure_accuracy > 0:
+        eiv.append(f"pressure per sweep, accuracy {settings.pressure_accuracy / 1e3:.4g} kPa")
+    if settings.radius_accuracy > 0:
+        eiv.append(f"radius per specimen, accuracy {settings.radius_accuracy * 1e3:.4g} mm")
+    if not eiv:
+        return f"{noise}; pressure and radius exact"
+    return f"{noise}; errors in variables: " + ", ".join(eiv)
+
+
+def _discrepancy(settings) -> str:
+    d = getattr(settings, "discrepancy", None)
+    return "none" if d in (None, "", "none", "off", False) else str(d)
+
+
+def record(settings, ds=None) -> dict:
+    """The physics a model was fitted with, in words, one entry per :data:`PHYSICS_COLUMNS`.
+
+    Also ``self_weight`` ("on" or "neglected") and the range of w in N/m, so that a
+    reader need not parse the words.
+    """
+    lo, hi = _weight_range(ds)
+    on = settings.self_weight == "data" and hi > 0
+    return {
+        "loads": _loads(settings, ds),
+        "geometry": _geometry(settings),
+        "error_models": _error_models(settings),
+        "discrepancy": _discrepancy(settings),
+        "self_weight": "on" if on else "neglected",
+        "weight_per_length_min_N_m": lo if on else 0.0,
+        "weight_per_length_max_N_m": hi if on else 0.0,
+    }
+
+
+def describe(settings, ds=None) -> str:
+    """One line of the physics record, for the command line."""
+    r = record(settings, ds)
+    return "; ".join(r[k] for k in PHYSICS_COLUMNS[:3]) + f"; discrepancy: {r['discrepancy']}"
+
+
+def run_record(tree) -> dict:
+    """The physics record of a saved run (rebuilt for a run saved before it existed)."""
+    import json
+
+    if "physics" in tree.attrs:
+        return json.loads(tree.attrs["physics"])
+    from .fit import run_settings
+
+    ds = tree["evertcal_data"].to_dataset() if "evertcal_data" in tree.children else None
+    return record(run_settings(tree), ds)

@@ -51,6 +51,7 @@ def register(sub) -> None:
         default="nutpie",
         help="NUTS (nutpie, pymc) or an approximation (laplace, advi, fullrank_advi, smc)",
     )
+    add_physics_args(p)
     add_json(p)
     p.set_defaults(func=_cmd_calibrate)
 
@@ -71,6 +72,19 @@ def register(sub) -> None:
     add_seed(p, help="seed of the folds and refits (default 0)")
     add_cluster_args(p, "--cv refit")
     p.set_defaults(func=_cmd_compare)
+
+
+def add_physics_args(p) -> None:
+    """The physics options of the model (``calib.Settings``; see calib/physics.py)."""
+    p.add_argument(
+        "--self-weight",
+        choices=("off", "data"),
+        default="off",
+        metavar="WHICH",
+        help="self-weight in the model: 'off' (weightless tube; the run says it was "
+        "neglected) or 'data' (each row's weight_per_length, given or from the "
+        "material's areal density); one of %(choices)s (default %(default)s)",
+    )
 
 
 def _cv_choice(text: str) -> str:
@@ -137,12 +151,12 @@ def _file_identity(path: Path):
 
 
 def _calibrate(args, out: Path) -> int:
-    from ..calib import adequacy, fit
+    from ..calib import adequacy, fit, physics
     from ..calib.model import Settings
     from ..datasets import load
 
     ds = load(args.data, materials=args.materials)
-    settings = Settings(collapse_law=args.collapse_law, law=args.law)
+    settings = Settings(collapse_law=args.collapse_law, law=args.law, self_weight=args.self_weight)
     print(
         f"calibrating {ds.sizes['obs']} rows of {args.data} "
         f"(collapse law: {args.collapse_law}, {args.chains} chains x {args.draws} draws, "
@@ -150,6 +164,7 @@ def _calibrate(args, out: Path) -> int:
         file=sys.stderr,
         flush=True,
     )
+    print(f"physics: {physics.describe(settings, ds)}", file=sys.stderr, flush=True)
     tree = fit.calibrate(
         ds,
         settings,

@@ -12,6 +12,7 @@ from scipy import stats
 
 from evertcal import forward
 from evertcal.calib import likelihood as lk
+from evertcal.calib import physics
 from evertcal.calib.fit import run_settings
 from evertcal.calib.model import SMOOTH, Settings, build_model, prepare
 from evertcal.datasets import load_default
@@ -187,3 +188,34 @@ def test_a_run_saved_before_the_physics_options_still_loads():
     tree = xr.DataTree(xr.Dataset(attrs={"settings": json.dumps(old)}))
     s = run_settings(tree)
     assert (s.self_weight, s.pressure_accuracy, s.radius_accuracy) == ("off", 0.0, 0.0)
+
+
+def test_the_record_says_whether_self_weight_was_used(sweeps, weighted):
+    on = physics.record(Settings(self_weight="data"), weighted)
+    assert on["self_weight"] == "on"
+    assert on["weight_per_length_min_N_m"] == pytest.approx(W / 2)
+    assert on["weight_per_length_max_N_m"] == pytest.approx(W)
+    assert "self-weight on (w = 0.035 to 0.07 N/m" in on["loads"]
+    off = physics.record(Settings(), weighted)
+    assert off["self_weight"] == "neglected"
+    assert "neglected" in off["loads"] and "up to 0.07 N/m" in off["loads"]
+    # asked for, but the data have no weight: neglected, and said so
+    none = physics.record(Settings(self_weight="data"), sweeps)
+    assert none["self_weight"] == "neglected" and "give no weight" in none["loads"]
+    assert set(physics.PHYSICS_COLUMNS) <= set(on)
+    assert on["geometry"].startswith("small rotation") and on["discrepancy"] == "none"
+    assert "pressure and radius exact" in on["error_models"]
+    eiv = physics.record(Settings(pressure_accuracy=345.0, radius_accuracy=1e-4), sweeps)
+    assert "pressure per sweep, accuracy 0.345 kPa" in eiv["error_models"]
+    assert "radius per specimen, accuracy 0.1 mm" in eiv["error_models"]
+
+
+def test_a_run_without_a_physics_record_gets_one_rebuilt(weighted):
+    settings = Settings(self_weight="data")
+    tree = xr.DataTree.from_dict(
+        {"/evertcal_data": weighted[["weight_per_length"]]},
+    )
+    tree.attrs["settings"] = json.dumps(settings.to_dict())
+    assert physics.run_record(tree) == physics.record(settings, weighted)
+    tree.attrs["physics"] = json.dumps({"loads": "as saved"})
+    assert physics.run_record(tree) == {"loads": "as saved"}

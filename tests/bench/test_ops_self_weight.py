@@ -1,0 +1,10 @@
+"""The self-weight cost benchmark measures both models in one run and reports their ratio."""
+
+from evertcal.bench.ops import self_weight_cost
+
+
+def test_self_weight_cost_reports_a_ratio_of_its_own_two_timings():
+    r = self_weight_cost(reps=3, rounds=1)
+    assert r["tip_rows"] > 0 and r["weight_per_length_N_m"] == 0.07
+    assert r["ratio"] == r["self_weight_logp_dlogp_us"] / r["weightless_logp_dlogp_us"]
+    assert r["weightless_logp_dlogp_us"] > 0
