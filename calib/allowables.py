@@ -79,11 +79,24 @@ def _per_draw(params, solve_for, z, given):
         # P = Phi((log(Q L / (pi p R^3)) - log f) / c) = alpha at the moment fraction
         # m* = f exp(c z), z = Phi^-1(alpha): closed form in each variable
         m = (params["collapse_factor"] * np.exp(params["collapse_scatter"] * z))[:, None]
+        w = float(params.get("weight_per_length", 0.0))
+        if w > 0.0:  # self-weight: the root moment Q L + w L^2 / 2 reaches m pi p R^3
+            if solve_for == "load":  # 0 where the weight alone reaches it
+                return np.maximum(np.pi * p * R**3 * m - 0.5 * w * L * L, 0.0) / L
+            if solve_for == "length":  # the positive root of w L^2 / 2 + Q L - m pi p R^3
+                c = np.pi * p * R**3 * m
+                return 2.0 * c / (Q + np.sqrt(Q * Q + 2.0 * w * c))
+            return (Q * L + 0.5 * w * L * L) / (np.pi * R**3 * m)
         if solve_for == "load":
             return np.pi * p * R**3 * m / L
         if solve_for == "length":
             return np.pi * p * R**3 * m / Q
         return Q * L / (np.pi * R**3 * m)
+    if params.get("weight_per_length", 0.0) > 0.0:
+        raise ValueError(
+            "allowables under the displacement law are weightless only: the run was "
+            f"fitted with self-weight (w = {params['weight_per_length']!r} N/m for this group)"
+        )
     # displacement law: the typical deflection reaches y* = d exp(collapse_spread z), where a
     # new tube (its own threshold and modulus) collapses with probability alpha
     ystar = (params["displacement_threshold"] * np.exp(params["collapse_spread"] * z))[:, None]

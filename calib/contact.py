@@ -247,6 +247,11 @@ def _setup(run, post, material, construction, specimen, max_draws, seed, sigma_u
     from the same setup draws the same noise as :func:`contact` with that seed.
     """
     params = posterior_parameters(run, material, construction, max_draws=max_draws, seed=seed)
+    if params["weight_per_length"] > 0.0:
+        raise ValueError(
+            "the contact inverse is weightless only: the run was fitted with self-weight "
+            f"(w = {params['weight_per_length']!r} N/m for {material} {construction})"
+        )
     index = _draw_index(post.sizes["chain"] * post.sizes["draw"], max_draws, seed)
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
     tube = _tube(params, post, index, specimen, rng)

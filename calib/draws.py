@@ -16,6 +16,11 @@ every per-tube variation the run has:
   spread = sqrt(threshold_scatter^2 + threshold_resolution^2). A threshold tube
   has no collapse factor and wrinkles as the plain law (scale 1).
 
+A run fitted with self-weight (``Settings.self_weight = "data"``) gives a new tube
+its group's weight per length (:func:`group_weight`): its deflections are then
+y(Q, w) - y(0, w) and its load-law collapse moment fraction is
+(Q L + w L^2 / 2) / (pi p R^3).
+
 Collapse probability of a new tube, per draw:
 
 - load law: P = Phi((log(Q L / (pi p R^3)) - log collapse_factor) / collapse_scatter);
@@ -47,6 +52,7 @@ __all__ = [
     "flatten",
     "group_collapse_law",
     "group_factor",
+    "group_weight",
     "has_collapse",
     "interpolate",
     "new_tube",
@@ -228,7 +234,9 @@ def posterior_parameters(run, material, construction, *, max_draws=None, seed=0)
         and ``"collapse_spread"`` (sqrt(threshold_spread^2 + modulus_scatter^2), the
         log-sd of a new tube's deflection relative to its own threshold). Plus the
         strings ``"collapse_law"`` (``"load"``, ``"displacement"`` or ``"none"``) and
-        ``"law"`` (the curvature law).
+        ``"law"`` (the curvature law), and the float ``"weight_per_length"`` (N/m):
+        a new tube's self-weight, :func:`group_weight` (0 unless the run was fitted
+        with self-weight).
 
     Raises
     ------
@@ -253,6 +261,7 @@ def posterior_parameters(run, material, construction, *, max_draws=None, seed=0)
         "wrinkle_scale": np.ones(E.size),
         "collapse_law": group_collapse_law(run, c),
         "law": settings.law,
+        "weight_per_length": group_weight(run, m, c),
     }
     if out["collapse_law"] == "load":
         cf = post["collapse_factor"]
@@ -268,6 +277,27 @@ def posterior_parameters(run, material, construction, *, max_draws=None, seed=0)
         out["threshold_spread"] = np.sqrt(scatter**2 + settings.threshold_resolution**2)
         out["collapse_spread"] = np.hypot(out["threshold_spread"], out["modulus_scatter"])
     return out
+
+
+def group_weight(run, material: str, construction: str) -> float:
+    """A new tube's self-weight w in N/m: its group's, if the run was fitted with self-weight.
+
+    A new tube of a (material, construction) group is made of the group's film in the
+    group's construction, so it carries the group's weight per length: the median of
+    the group's rows in the run's data (their one value, when the table gives w from
+    the material's areal density). 0 for a run fitted with ``self_weight="off"``, whose
+    model is weightless, so that its predictions are the model's.
+    """
+    if run_settings(run).self_weight != "data" or "evertcal_data" not in run.children:
+        return 0.0
+    ds = run["evertcal_data"].to_dataset()
+    if "weight_per_length" not in ds:
+        return 0.0
+    rows = (ds["material"].values.astype(str) == str(material)) & (
+        ds["construction"].values.astype(str) == str(construction)
+    )
+    w = np.nan_to_num(ds["weight_per_length"].values[rows].astype(float), nan=0.0)
+    return float(np.median(w)) if w.size else 0.0
 
 
 def group_factor(post: xr.Dataset, material: str, construction: str, index=None):

@@ -21,7 +21,7 @@ import numpy as np
 import xarray as xr
 from scipy.special import ndtr
 
-from ..forward import deflection_factor
+from ..forward import deflection_factor, tip_deflection
 from ..forward._validate import as_float
 from .draws import STATS, posterior_parameters
 from .fit import run_settings
@@ -71,6 +71,10 @@ def evaluate(params: dict, load, length, pressure, radius, thickness):
     P = Phi((log(Q L / (pi p R^3)) - log f) / collapse_scatter); under the displacement
     law P = Phi((log y - log d) / collapse_spread), which is 1 where y is infinite:
     a new tube's threshold and modulus both vary (see :mod:`evertcal.calib.draws`).
+    With a self-weight w > 0 in ``params`` (a run fitted with it) y is
+    :func:`evertcal.forward.tip_deflection` with ``weight_per_length=w`` at pressure p s,
+    measured from the sagging tube, and the load law's moment fraction is
+    (Q L + w L^2 / 2) / (pi p R^3).
 
     Cost per draw x condition: the compiled universal function h, scipy's ``ndtr`` and a
     few in-place SIMD passes (a log, products); two output arrays and no other
@@ -96,15 +100,26 @@ def evaluate(params: dict, load, length, pressure, radius, thickness):
             log_a = np.log(params["displacement_threshold"])
             inv_b = 1.0 / np.asarray(params["collapse_spread"], dtype=np.float64)
 
-    prob = np.empty((n, xi.size))
-    np.divide(xi[None, :], s[:, None], out=prob)
-    y = deflection_factor(prob, params["law"])  # h(xi / s): +inf at and beyond the hinge
-    y *= pref[None, :]
-    y *= inv_e[:, None]
-    tiny = (pref == 0.0) & (Q > 0.0)  # an underflowed prefactor: inf at the hinge, not 0 * inf
-    if tiny.any():
-        cols = y[:, tiny]
-        y[:, tiny] = np.where(np.isnan(cols), np.inf, cols)
+    w = float(params.get("weight_per_length", 0.0))
+    if w > 0.0:  # self-weight: y(Q, w) - y(0, w) at pressure p s, root moment Q L + w L^2 / 2
+        y = tip_deflection(
+            Q[None, :], L[None, :], p[None, :] * s[:, None], R[None, :], t[None, :],
+            E[:, None], law=params["law"], weight_per_length=w,
+        )  # fmt: skip
+        if law == "load":
+            with np.errstate(divide="ignore"):
+                log_m = np.log((Q * L + 0.5 * w * L * L) / (np.pi * p * R**3))
+        prob = np.empty((n, xi.size))
+    else:
+        prob = np.empty((n, xi.size))
+        np.divide(xi[None, :], s[:, None], out=prob)
+        y = deflection_factor(prob, params["law"])  # h(xi / s): +inf at and beyond the hinge
+        y *= pref[None, :]
+        y *= inv_e[:, None]
+        tiny = (pref == 0.0) & (Q > 0.0)  # underflowed prefactor: inf at the hinge, not 0 * inf
+        if tiny.any():
+            cols = y[:, tiny]
+            y[:, tiny] = np.where(np.isnan(cols), np.inf, cols)
     if law == "none":  # no collapse observations in the run: no collapse probability
         prob.fill(np.nan)
         return prob.reshape((n, *shape)), y.reshape((n, *shape))
