@@ -167,6 +167,7 @@ class ModelData:
     obstacle: dict = field(default_factory=dict)
     collapse: dict = field(default_factory=dict)
     excluded: dict = field(default_factory=dict)
+    sweeps: list = field(default_factory=list)  # "specimen/scene", indexed by each term's "sweep"
 
     def coords(self) -> dict:
         """Coordinates for the PyMC model."""
@@ -196,12 +197,22 @@ def _weight(ds: xr.Dataset) -> np.ndarray:
     return np.zeros(ds.sizes["obs"])
 
 
+def _sweep_keys(ds: xr.Dataset) -> np.ndarray:
+    """Each row's sweep, ``"specimen/scene"`` (the errors-in-variables pressure groups)."""
+    spec = ds["specimen"].values.astype(str).astype(object)
+    return (spec + "/" + ds["scene"].values.astype(str).astype(object)).astype(str)
+
+
 def _conditions(ds: xr.Dataset, idx: np.ndarray) -> dict:
     out = {
         k: ds[k].values[idx].astype(float)
         for k in ("load", "length", "pressure", "radius", "thickness")
     }
     out["weight"] = _weight(ds)[idx]
+    keys = _sweep_keys(ds)
+    names = list(dict.fromkeys(keys))
+    pos = {k: i for i, k in enumerate(names)}
+    out["sweep"] = np.array([pos[k] for k in keys[idx]], dtype=int)
     return out
 
 
@@ -231,6 +242,7 @@ def prepare(ds: xr.Dataset) -> ModelData:
     data = ModelData(
         materials, constructions, spec_names, spec_material, spec_construction, tensile
     )
+    data.sweeps = list(dict.fromkeys(_sweep_keys(ds)))
     used = np.zeros(ds.sizes["obs"], dtype=bool)
     excluded: dict[str, int] = {}
 
@@ -331,6 +343,8 @@ def prepare(ds: xr.Dataset) -> ModelData:
             "has_lo": c["held_obs"].values >= 0,
             "has_hi": c["outcome"].values.astype(bool),
         }
+        swept = [f"{a}/{b}" for a, b in zip(c["specimen"].values, c["scene"].values, strict=True)]
+        term["sweep"] = np.array([data.sweeps.index(k) for k in swept], dtype=int)
         for end in ("held", "collapsed"):
             for k in ("load", "length", "pressure", "radius", "thickness"):
                 term[f"{k}_{end}"] = np.nan_to_num(c[f"{k}_{end}"].values, nan=1.0)
@@ -405,15 +419,21 @@ def _specimen_collapse_factors(data: ModelData, cf, scatter, members, spec_facto
     import pytensor.tensor as pt
 
     n_all = len(data.specimens)
-    lo, hi = np.zeros(n_all), np.full(n_all, np.inf)
     c = data.collapse
-    if c:
-        lo[c["spec"]] = c["lo"]
-        hi[c["spec"]] = c["hi"]
-    lo, hi = lo[members], hi[members]
+    if c and not isinstance(c["lo"], np.ndarray):  # latent conditions (calib/physics.py)
+        lo, hi, bounded = physics.member_brackets(c, n_all, members)
+        width = pt.switch(bounded, hi - lo, 1.0)
+        log_width = pt.log(width)
+    else:
+        lo, hi = np.zeros(n_all), np.full(n_all, np.inf)
+        if c:
+            lo[c["spec"]] = c["lo"]
+            hi[c["spec"]] = c["hi"]
+        lo, hi = lo[members], hi[members]
+        bounded = np.isfinite(hi)
+        width = np.where(bounded, hi - lo, 1.0)
+        log_width = np.log(width)
     n = members.size
-    bounded = np.isfinite(hi)
-    width = np.where(bounded, hi - lo, 1.0)
     # w = 0 is mid-bracket, or 5 % above the last held step where there is no upper bound
     w = pm.Flat("specimen_collapse_w", dims=dim)
     f_b = lo + width * pm.math.sigmoid(w)
@@ -421,7 +441,7 @@ def _specimen_collapse_factors(data: ModelData, cf, scatter, members, spec_facto
     f_s = pt.switch(bounded, f_b, f_u)
     log_jac = pt.switch(
         bounded,
-        np.log(width) + pt.log(pm.math.sigmoid(w)) + pt.log(pm.math.sigmoid(-w)),
+        log_width + pt.log(pm.math.sigmoid(w)) + pt.log(pm.math.sigmoid(-w)),
         np.log(UNBOUNDED_STEP) + w,
     )
     group = cf[data.spec_material[members], spec_factor[members]]
@@ -456,6 +476,7 @@ def build_model(data: ModelData, settings: Settings, functions=None):
     data = physics.weighted_data(data, settings)
     weighted = settings.self_weight == "data"
     with pm.Model(coords=data.coords()) as model:
+        data = physics.latent_conditions(data, settings, model)  # errors in variables
         if np.isfinite(data.tensile).all():
             ratio = PRIORS["modulus_ratio"].pymc("modulus_ratio", dims="material")
             modulus = pm.Deterministic("modulus", ratio * data.tensile, dims="material")

@@ -22,6 +22,31 @@ With self-weight on (M(x) = Q x + w x^2 / 2, :mod:`evertcal.forward.weight`):
   fraction of pi p R^3 (collapse when it reaches the collapse moment f pi p R^3);
 - the displacement law's threshold ends are the weighted deflections.
 
+Errors in variables (``Settings.pressure_accuracy``, ``Settings.radius_accuracy``)
+--------------------------------------------------------------------------------
+The recorded pressure and radius are not the true ones. With an accuracy a_p > 0
+(Pa; the seed's transducers read within 0.345 kPa) every sweep has its own gauge
+offset, and with a_R > 0 (m) every specimen its own radius error:
+
+    p_true = p_recorded + a_p z_sweep,    R_true = R_recorded + a_R z_specimen,
+    z ~ Normal(0, 1)  (non-centred: the latents are the standard normals
+    ``pressure_error_z[sweep]`` and ``radius_error_z[specimen]``).
+
+Per sweep, not per step: an accuracy band of a pressure transducer is mostly a zero
+and span offset, which persists over the minutes of one sweep (the gauge is read
+again, and re-zeroed, between sweeps); the step-to-step reading noise is far
+smaller and is part of the tip noise. A latent per step would add one parameter
+per deflection, which the single deflection of that step cannot separate from the
+tip noise; a latent per sweep is informed by all of that sweep's steps and by its
+collapse bracket. Per specimen for the radius: a tube keeps its radius. The error
+is additive, in the units of the stated accuracy, and Normal with that accuracy as
+its standard deviation (a stated "within +-a" read as one standard deviation: the
+conservative reading of a datasheet, which rarely says how many). Every term that
+uses p or R (tip, slope, markers, obstacle, and the collapse brackets, whose
+moment fractions Q L / (pi p R^3) move with them) uses the latent true values.
+With both accuracies 0 (the default) no latent is created and the model is exactly
+the one without this option.
+
 The physics record
 ------------------
 :func:`record` states, in words, which physics a run was fitted with: loads (the
@@ -50,7 +75,15 @@ import dataclasses
 
 import numpy as np
 
-__all__ = ["describe", "record", "run_record", "weighted_data", "weighted_tip_mean"]
+__all__ = [
+    "describe",
+    "latent_conditions",
+    "member_brackets",
+    "record",
+    "run_record",
+    "weighted_data",
+    "weighted_tip_mean",
+]
 
 PHYSICS_COLUMNS = ("loads", "geometry", "error_models", "discrepancy")
 """The physics record's entries: one column each of the report's physics table."""
@@ -187,3 +220,84 @@ def run_record(tree) -> dict:
 
     ds = tree["evertcal_data"].to_dataset() if "evertcal_data" in tree.children else None
     return record(run_settings(tree), ds)
+
+
+EIV_TERMS = ("tip", "slope", "profile", "obstacle")
+
+
+def latent_conditions(data, settings, model):
+    """``data`` with latent true pressures and radii (module docstring); unchanged at 0.
+
+    Called inside the model's context. Creates ``pressure_error_z`` (dims ``sweep``) and
+    ``radius_error_z`` (dims ``specimen``) when their accuracies are > 0, and replaces the
+    terms' ``pressure`` and ``radius`` arrays by tensors; the collapse term's bracket ends
+    ``lo`` and ``hi`` become tensors of the latent conditions.
+    """
+    a_p, a_r = float(settings.pressure_accuracy), float(settings.radius_accuracy)
+    if a_p == 0.0 and a_r == 0.0:
+        return data
+    import pymc as pm
+    import pytensor.tensor as pt
+
+    terms = [t for t in (getattr(data, k) for k in EIV_TERMS) if t]
+    p_min = min((float(np.min(t["pressure"])) for t in terms), default=np.inf)
+    if a_p > 0.0 and not a_p < 0.2 * p_min:
+        raise ValueError(
+            f"pressure_accuracy must be < 0.2 x the lowest recorded pressure "
+            f"({0.2 * p_min!r} Pa), got {a_p!r} Pa: an additive Normal gauge error "
+            "would reach negative pressures (did you pass kPa as Pa?)"
+        )
+    r_min = min((float(np.min(t["radius"])) for t in terms), default=np.inf)
+    if a_r > 0.0 and not a_r < 0.2 * r_min:
+        raise ValueError(
+            f"radius_accuracy must be < 0.2 x the smallest recorded radius "
+            f"({0.2 * r_min!r} m), got {a_r!r} m (did you pass mm as m?)"
+        )
+    dp = dr = None
+    if a_p > 0.0:
+        model.add_coord("sweep", data.sweeps)
+        dp = a_p * pm.Normal("pressure_error_z", 0.0, 1.0, dims="sweep")
+    if a_r > 0.0:
+        dr = a_r * pm.Normal("radius_error_z", 0.0, 1.0, dims="specimen")
+
+    def shift(values, sweep, spec):
+        p = values["pressure"] if dp is None else values["pressure"] + dp[sweep]
+        r = values["radius"] if dr is None else values["radius"] + dr[spec]
+        return p, r
+
+    changes = {}
+    for name in EIV_TERMS:
+        term = getattr(data, name)
+        if not term:
+            continue
+        spec = term["step_spec"] if name == "obstacle" else term["spec"]
+        p, r = shift(term, term["sweep"], spec)
+        changes[name] = {**term, "pressure": p, "radius": r}
+    if data.collapse:
+        c = dict(data.collapse)
+        weighted = settings.self_weight == "data"
+        for end, key, present, absent in (
+            ("held", "lo", c["has_lo"], 0.0),
+            ("collapsed", "hi", c["has_hi"], np.inf),
+        ):
+            vals = {"pressure": c[f"pressure_{end}"], "radius": c[f"radius_{end}"]}
+            p, r = shift(vals, c["sweep"], c["spec"])
+            c[f"pressure_{end}"], c[f"radius_{end}"] = p, r
+            moment = c[f"load_{end}"] * c[f"length_{end}"]
+            if weighted:
+                moment = moment + c[f"weight_{end}"] * c[f"length_{end}"] ** 2 / 2.0
+            frac = moment / (np.pi * p * r**3)
+            c[key] = pt.switch(present, frac, absent)
+        changes["collapse"] = c
+    return dataclasses.replace(data, **changes)
+
+
+def member_brackets(c: dict, n_all: int, members: np.ndarray):
+    """(lo, hi, bounded) of the load-law specimens when the bracket ends are tensors."""
+    import pytensor.tensor as pt
+
+    lo = pt.set_subtensor(pt.zeros(n_all)[c["spec"]], c["lo"])
+    hi = pt.set_subtensor(pt.full((n_all,), np.inf)[c["spec"]], c["hi"])
+    bounded = np.zeros(n_all, dtype=bool)
+    bounded[c["spec"]] = c["has_hi"]
+    return lo[members], hi[members], bounded[members]

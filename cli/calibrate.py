@@ -19,6 +19,7 @@ from .args import (
     add_cluster_args,
     add_json,
     add_seed,
+    quantity,
 )
 
 __all__ = ["print_summary", "register"]
@@ -84,6 +85,22 @@ def add_physics_args(p) -> None:
         help="self-weight in the model: 'off' (weightless tube; the run says it was "
         "neglected) or 'data' (each row's weight_per_length, given or from the "
         "material's areal density); one of %(choices)s (default %(default)s)",
+    )
+    p.add_argument(
+        "--pressure-accuracy",
+        type=quantity("pressure", "--pressure-accuracy"),
+        default=0.0,
+        metavar="P",
+        help="errors in variables: the gauge's accuracy, e.g. 0.345kPa; each sweep's true "
+        "pressure is latent around the recorded one with this sd (default 0: exact)",
+    )
+    p.add_argument(
+        "--radius-accuracy",
+        type=quantity("length", "--radius-accuracy"),
+        default=0.0,
+        metavar="R",
+        help="errors in variables: the radius's accuracy, e.g. 0.1mm; each specimen's true "
+        "radius is latent around the recorded one with this sd (default 0: exact)",
     )
 
 
