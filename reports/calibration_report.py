@@ -4,6 +4,9 @@ Built from saved runs (:mod:`evertcal.calib.fit`) and the data they were fitted
 to. Sections, in order:
 
 - Data: rows per scene and the rows each term left out.
+- Physics of each run: loads (tip load; self-weight on with its w, or neglected),
+  geometry, error models (noise groups; errors in variables) and discrepancy, one
+  row per run (:mod:`evertcal.reports.sections_physics`).
 - One section per scene that has data (none for a scene without): the
   deflection sweeps (tip deflection against the swept load, length or
   pressure, per material x construction: the data, the 50 % and 90 % posterior
@@ -40,6 +43,7 @@ from .html import Figures, page, table
 from .report_common import SCENE_TITLES, SECTION_TITLES, SWEPT, esc
 from .sections_diagnostics import diagnostics_section
 from .sections_parameters import comparison_section, parameters_section
+from .sections_physics import physics_section
 from .sections_probability import probability_section
 from .sections_scenes import data_section, obstacle_section, profile_section, sweep_section
 from .sections_validation import provenance_section, validation_section
@@ -199,6 +203,7 @@ def write_report(
     )
     primary = runs[best]
     sections: list[tuple[str, str]] = [(SECTION_TITLES["data"], data_section(runs, ds))]
+    sections.append((SECTION_TITLES["physics"], physics_section(runs)))
     for scene in scenes_of(ds):
         say(f"section: {SCENE_TITLES[scene]}")
         if scene in SWEPT:

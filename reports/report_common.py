@@ -33,6 +33,7 @@ SCENE_TITLES = {
 """The heading of each scene's section."""
 SECTION_TITLES = {
     "data": "Data",
+    "physics": "Physics of each run",
     "parameters": "Parameters",
     "comparison": "Model comparison",
     "probability": "Collapse probability",

@@ -152,7 +152,7 @@ def test_bundled_report_has_each_section_once(bundled_report, bundled):
     heads = _h2(text)
     scenes = [SCENE_TITLES[s] for s in SCENE_TITLES if s in set(bundled["scene"].values)]
     assert len(scenes) == 5
-    want = [SECTION_TITLES["data"], *scenes]
+    want = [SECTION_TITLES["data"], SECTION_TITLES["physics"], *scenes]
     want += [SECTION_TITLES[k] for k in ("parameters", "comparison", "probability")]
     want += [SECTION_TITLES[k] for k in ("diagnostics", "validation", "numerics", "provenance")]
     assert heads == want
