@@ -88,17 +88,24 @@ def typical_bands(
 
     The tip deflection (``position`` None) or the deflection profile at ``position`` (m from
     the tip), per draw of :func:`typical_specimen`: ``forward.tip_deflection(Q, L, p s, R, t,
-    E)``, the draws along a new first axis. The conditions broadcast against one another
-    (a curve's varying condition has shape (1, n)).
+    E)``, the draws along a new first axis; with the group's self-weight when the run
+    was fitted with it (:func:`evertcal.calib.draws.group_weight`). The conditions
+    broadcast against one another (a curve's varying condition has shape (1, n)).
     """
     from .. import forward
+    from ..calib.draws import group_weight
 
     E, s = typical_specimen(tree, material, construction)
     p_eff = pressure * s[:, None]
+    w = group_weight(tree, material, construction)  # 0 unless fitted with self-weight
     if position is None:
-        y = forward.tip_deflection(load, length, p_eff, radius, thickness, E[:, None])
+        y = forward.tip_deflection(
+            load, length, p_eff, radius, thickness, E[:, None], weight_per_length=w
+        )
     else:
-        y = forward.deflection_profile(position, load, length, p_eff, radius, thickness, E[:, None])
+        y = forward.deflection_profile(
+            position, load, length, p_eff, radius, thickness, E[:, None], weight_per_length=w
+        )
     return plots.bands(y * 1e3)
 
 

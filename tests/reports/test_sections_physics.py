@@ -42,3 +42,23 @@ def test_one_row_per_run_with_each_runs_physics():
 def test_no_note_when_every_run_has_its_weight():
     html = physics_section({"w": _with(hand_run("load"), self_weight="data")})
     assert "neglected" not in html
+
+
+def test_the_typical_bands_of_a_weighted_run_carry_its_weight():
+    from evertcal import forward
+    from evertcal.reports import plots
+    from evertcal.reports.validation import typical_bands, typical_specimen
+
+    run = _with(hand_run("load"), self_weight="data")
+    q = np.linspace(0.01, 0.12, 5)[None, :]
+    args = (0.357, 10.34e3, 0.0127, 50.8e-6)
+    got = typical_bands(run, "LDPE", "everted", q, *args)
+    E, s = typical_specimen(run, "LDPE", "everted")
+    y = forward.tip_deflection(
+        q, args[0], args[1] * s[:, None], *args[2:], E[:, None], weight_per_length=0.07
+    )
+    want = plots.bands(y * 1e3)
+    for k in want:
+        np.testing.assert_allclose(got[k], want[k], rtol=1e-12)
+    weightless = typical_bands(_with(hand_run("load")), "LDPE", "everted", q, *args)
+    assert not np.allclose(weightless[0.5], got[0.5], rtol=1e-6)
