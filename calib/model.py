@@ -168,6 +168,7 @@ class ModelData:
     collapse: dict = field(default_factory=dict)
     excluded: dict = field(default_factory=dict)
     sweeps: list = field(default_factory=list)  # "specimen/scene", indexed by each term's "sweep"
+    accuracy: dict = field(default_factory=dict)  # the data's, per sweep / specimen (NaN: none)
 
     def coords(self) -> dict:
         """Coordinates for the PyMC model."""
@@ -201,6 +202,20 @@ def _sweep_keys(ds: xr.Dataset) -> np.ndarray:
     """Each row's sweep, ``"specimen/scene"`` (the errors-in-variables pressure groups)."""
     spec = ds["specimen"].values.astype(str).astype(object)
     return (spec + "/" + ds["scene"].values.astype(str).astype(object)).astype(str)
+
+
+def _largest(ds: xr.Dataset, name: str, keys: np.ndarray, names: list) -> np.ndarray:
+    """The largest given value of ``name`` over each group's rows (NaN where none is given)."""
+    out = np.full(len(names), np.nan)
+    if name not in ds:
+        return out
+    vals = ds[name].values.astype(float)
+    pos = {k: i for i, k in enumerate(names)}
+    for k, v in zip(keys, vals, strict=True):
+        if np.isfinite(v):
+            i = pos[k]
+            out[i] = v if np.isnan(out[i]) else max(out[i], v)
+    return out
 
 
 def _conditions(ds: xr.Dataset, idx: np.ndarray) -> dict:
@@ -243,6 +258,10 @@ def prepare(ds: xr.Dataset) -> ModelData:
         materials, constructions, spec_names, spec_material, spec_construction, tensile
     )
     data.sweeps = list(dict.fromkeys(_sweep_keys(ds)))
+    data.accuracy = {
+        "pressure": _largest(ds, "pressure_accuracy", _sweep_keys(ds), data.sweeps),
+        "radius": _largest(ds, "radius_accuracy", ds["specimen"].values.astype(str), spec_names),
+    }
     used = np.zeros(ds.sizes["obs"], dtype=bool)
     excluded: dict[str, int] = {}
 

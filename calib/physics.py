@@ -45,7 +45,10 @@ conservative reading of a datasheet, which rarely says how many). Every term tha
 uses p or R (tip, slope, markers, obstacle, and the collapse brackets, whose
 moment fractions Q L / (pi p R^3) move with them) uses the latent true values.
 With both accuracies 0 (the default) no latent is created and the model is exactly
-the one without this option.
+the one without this option. A data column ``pressure_accuracy_<unit>`` or
+``radius_accuracy_<unit>`` (:mod:`evertcal.datasets.schema`) gives the accuracy of
+its sweeps or specimens (the largest of their rows' values) and the Settings value
+is the accuracy of the rest (:func:`accuracies`).
 
 The physics record
 ------------------
@@ -76,6 +79,7 @@ import dataclasses
 import numpy as np
 
 __all__ = [
+    "accuracies",
     "describe",
     "latent_conditions",
     "member_brackets",
@@ -164,17 +168,33 @@ def _geometry(settings) -> str:
     return str(geometry)
 
 
-def _error_models(settings) -> str:
+def _span(settings, ds, which: str, scale: float, unit: str) -> str | None:
+    """The accuracies in use, in words (None when all are 0): Settings' or the data's."""
+    default = float(getattr(settings, f"{which}_accuracy"))
+    col = f"{which}_accuracy"
+    vals = np.array([default])
+    if ds is not None and col in ds:
+        given = np.asarray(ds[col].values, dtype=float)
+        vals = np.where(np.isfinite(given), given, default)
+    if not np.any(vals > 0):
+        return None
+    lo, hi = float(vals.min()) * scale, float(vals.max()) * scale
+    return f"accuracy {hi:.4g} {unit}" if lo == hi else f"accuracy {lo:.4g} to {hi:.4g} {unit}"
+
+
+def _error_models(settings, ds=None) -> str:
     noise = (
         "iid Normal noise per material x construction"
         if settings.noise_groups == "group"
         else "iid Normal noise per material"
     )
     eiv = []
-    if settings.pressure_accuracy > 0:
-        eiv.append(f"pressure per sweep, accuracy {settings.pressure_accuracy / 1e3:.4g} kPa")
-    if settings.radius_accuracy > 0:
-        eiv.append(f"radius per specimen, accuracy {settings.radius_accuracy * 1e3:.4g} mm")
+    p = _span(settings, ds, "pressure", 1e-3, "kPa")
+    if p:
+        eiv.append(f"pressure per sweep, {p}")
+    r = _span(settings, ds, "radius", 1e3, "mm")
+    if r:
+        eiv.append(f"radius per specimen, {r}")
     if not eiv:
         return f"{noise}; pressure and radius exact"
     return f"{noise}; errors in variables: " + ", ".join(eiv)
@@ -196,7 +216,7 @@ def record(settings, ds=None) -> dict:
     return {
         "loads": _loads(settings, ds),
         "geometry": _geometry(settings),
-        "error_models": _error_models(settings),
+        "error_models": _error_models(settings, ds),
         "discrepancy": _discrepancy(settings),
         "self_weight": "on" if on else "neglected",
         "weight_per_length_min_N_m": lo if on else 0.0,
@@ -233,31 +253,32 @@ def latent_conditions(data, settings, model):
     terms' ``pressure`` and ``radius`` arrays by tensors; the collapse term's bracket ends
     ``lo`` and ``hi`` become tensors of the latent conditions.
     """
-    a_p, a_r = float(settings.pressure_accuracy), float(settings.radius_accuracy)
-    if a_p == 0.0 and a_r == 0.0:
+    a_p = accuracies(data, settings, "pressure")
+    a_r = accuracies(data, settings, "radius")
+    if not (a_p.any() or a_r.any()):
         return data
     import pymc as pm
     import pytensor.tensor as pt
 
     terms = [t for t in (getattr(data, k) for k in EIV_TERMS) if t]
     p_min = min((float(np.min(t["pressure"])) for t in terms), default=np.inf)
-    if a_p > 0.0 and not a_p < 0.2 * p_min:
+    if a_p.any() and not a_p.max() < 0.2 * p_min:
         raise ValueError(
             f"pressure_accuracy must be < 0.2 x the lowest recorded pressure "
-            f"({0.2 * p_min!r} Pa), got {a_p!r} Pa: an additive Normal gauge error "
+            f"({0.2 * p_min!r} Pa), got {float(a_p.max())!r} Pa: an additive Normal gauge error "
             "would reach negative pressures (did you pass kPa as Pa?)"
         )
     r_min = min((float(np.min(t["radius"])) for t in terms), default=np.inf)
-    if a_r > 0.0 and not a_r < 0.2 * r_min:
+    if a_r.any() and not a_r.max() < 0.2 * r_min:
         raise ValueError(
             f"radius_accuracy must be < 0.2 x the smallest recorded radius "
-            f"({0.2 * r_min!r} m), got {a_r!r} m (did you pass mm as m?)"
+            f"({0.2 * r_min!r} m), got {float(a_r.max())!r} m (did you pass mm as m?)"
         )
     dp = dr = None
-    if a_p > 0.0:
+    if a_p.any():
         model.add_coord("sweep", data.sweeps)
         dp = a_p * pm.Normal("pressure_error_z", 0.0, 1.0, dims="sweep")
-    if a_r > 0.0:
+    if a_r.any():
         dr = a_r * pm.Normal("radius_error_z", 0.0, 1.0, dims="specimen")
 
     def shift(values, sweep, spec):
@@ -290,6 +311,19 @@ def latent_conditions(data, settings, model):
             c[key] = pt.switch(present, frac, absent)
         changes["collapse"] = c
     return dataclasses.replace(data, **changes)
+
+
+def accuracies(data, settings, which: str) -> np.ndarray:
+    """The accuracy of each sweep's pressure (``which="pressure"``, Pa) or specimen's radius (m).
+
+    A data column (``pressure_accuracy_<unit>``, ``radius_accuracy_<unit>``) gives it where
+    its rows have a value (the largest over the sweep's or specimen's rows); elsewhere
+    ``Settings.pressure_accuracy`` / ``radius_accuracy`` (default 0: exact).
+    """
+    default = float(getattr(settings, f"{which}_accuracy"))
+    n = len(data.sweeps) if which == "pressure" else len(data.specimens)
+    given = np.asarray(getattr(data, "accuracy", {}).get(which, np.full(n, np.nan)), dtype=float)
+    return np.where(np.isfinite(given), given, default)
 
 
 def member_brackets(c: dict, n_all: int, members: np.ndarray):

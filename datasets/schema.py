@@ -31,6 +31,10 @@ column                    kind            meaning
                                           only: every row held, no collapse observed
 ``weight_per_length_<u>`` force or mass   self-weight w of the tube and all it carries,
 (optional)                per length      e.g. ``weight_per_length_N/m`` (>= 0)
+``pressure_accuracy_<u>`` pressure        accuracy of the recorded pressure (>= 0), e.g.
+(optional)                                ``pressure_accuracy_kPa``: errors in variables
+``radius_accuracy_<u>``   length          accuracy of the recorded radius (>= 0), e.g.
+(optional)                                ``radius_accuracy_mm`` (see ``calib.physics``)
 ========================  ==============  ===========================================
 
 A *mass* unit in a load column (``load_g``, ``load_kg``, ``load_lb``) gives
@@ -176,6 +180,22 @@ QUANTITIES = {
             0.0,
             False,
             "self-weight per length w (wall and tail)",
+        ),
+        Quantity(
+            "pressure_accuracy",
+            "[pressure]",
+            "Pa",
+            0.0,
+            False,
+            "accuracy (one sd) of the recorded pressure",
+        ),
+        Quantity(
+            "radius_accuracy",
+            "[length]",
+            "m",
+            0.0,
+            False,
+            "accuracy (one sd) of the recorded radius",
         ),
     )
 }

@@ -9,6 +9,7 @@ from scipy import stats
 
 from evertcal import forward
 from evertcal.calib import likelihood as lk
+from evertcal.calib import physics
 from evertcal.calib.model import SMOOTH, Settings, build_model, prepare
 from evertcal.datasets import load_default
 
@@ -150,3 +151,40 @@ def test_eiv_gradient_equals_finite_differences(eiv_model):
 def test_an_accuracy_as_large_as_the_values_is_refused(data, kwargs, match):
     with pytest.raises(ValueError, match=match):
         build_model(data, Settings(**kwargs))
+
+
+def test_a_data_column_gives_the_accuracy_of_its_sweeps():
+    ds = load_default()
+    ds = ds.isel(obs=np.flatnonzero(ds["scene"].values == "load_sweep")).copy()
+    assert np.isnan(ds["pressure_accuracy"].values).all()  # the bundled table gives none
+    first = ds["specimen"].values == ds["specimen"].values[0]
+    acc = np.where(first, A_P, np.nan)
+    acc[np.flatnonzero(first)[0]] = A_P / 2  # the largest value of a sweep's rows counts
+    ds["pressure_accuracy"] = ("obs", acc)
+    data = prepare(ds)
+    model = build_model(data, Settings())
+    a = physics.accuracies(data, Settings(), "pressure")
+    assert a[0] == A_P and np.all(a[1:] == 0.0)
+    point = _point(model)
+    zp = point["pressure_error_z"]
+    f_s, log_e, sigma = _values(
+        model, ["specimen_collapse_factor", "specimen_log_modulus", "sigma"], point
+    )
+    scale = 1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH)
+    t, sp = data.tip, data.tip["spec"]
+    mu = forward.tip_deflection(
+        t["load"],
+        t["length"],
+        (t["pressure"] + a[t["sweep"]] * zp[t["sweep"]]) * scale[sp],
+        t["radius"],
+        t["thickness"],
+        np.exp(log_e[sp]),
+    )
+    sd = sigma[data.spec_material[sp], data.spec_construction[sp]]
+    want = stats.norm.logpdf(t["y"], mu, sd).sum()
+    np.testing.assert_allclose(model.point_logps(point, round_vals=14)["tip"], want, rtol=1e-10)
+    # the Settings value is the accuracy of the sweeps the column leaves empty
+    b = physics.accuracies(data, Settings(pressure_accuracy=100.0), "pressure")
+    assert b[0] == A_P and np.all(b[1:] == 100.0)
+    rec = physics.record(Settings(), ds)["error_models"]
+    assert "pressure per sweep, accuracy 0 to 0.345 kPa" in rec  # the other rows: exact

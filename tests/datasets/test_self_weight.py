@@ -241,12 +241,18 @@ def test_the_model_data_take_a_table_with_weight(tmp_path):
     small.drop(columns="weight_per_length_N/m").to_csv(plain_path, index=False)
     data = prepare(ds)
     plain = prepare(load(plain_path, default_materials_path()))
-    # the weight is carried, not used yet: the model's data are those of the plain table
+    # the weight is carried beside the plain table's data, which it leaves unchanged; the
+    # model uses it only under Settings(self_weight="data") (tests/calib/test_physics.py)
+    weight_keys = {"weight", "weight_held", "weight_collapsed", "lo_weighted", "hi_weighted"}
     for term in ("tip", "collapse"):
         assert getattr(data, term).keys() == getattr(plain, term).keys()
         for key, value in getattr(data, term).items():
-            np.testing.assert_array_equal(value, getattr(plain, term)[key])
-    build_model(data, Settings())
+            if key not in weight_keys:
+                np.testing.assert_array_equal(value, getattr(plain, term)[key])
+    assert np.any(data.tip["weight"] > 0) and not np.any(plain.tip["weight"])
+    off, plain_model = build_model(data, Settings()), build_model(plain, Settings())
+    point = off.initial_point()
+    assert off.compile_logp()(point) == plain_model.compile_logp()(point)
 
 
 @pytest.mark.slow
