@@ -13,7 +13,8 @@ both include no in-process caching.
 the calibration model's logp + gradient on the bundled sweeps with self-weight
 on (``Settings(self_weight="data")``, w = 0.07 N/m on every row: the weighted Op
 of :mod:`evertcal.calib.weight_ops`) against the same model weightless (the
-universal Ops), in one process, alternating, and reports the ratio.
+universal Ops), in one process, alternating, and reports the ratio; and, under
+``op``, the Ops alone (value and gradient per point, weighted against weightless).
 """
 
 from __future__ import annotations
@@ -102,10 +103,52 @@ def self_weight_cost(reps: int = 2000, rounds: int = 5, weight: float = 0.07) ->
             times[name].append((time.perf_counter() - t0) / reps * 1e6)
     med = {k: float(np.median(v)) for k, v in times.items()}
     return {
+        "op": _op_cost(rounds=rounds),
         "tip_rows": int(prepare(ds).tip["n"]),
         "weight_per_length_N_m": weight,
         "weightless_logp_dlogp_us": med["weightless"],
         "self_weight_logp_dlogp_us": med["self_weight"],
+        "ratio": med["self_weight"] / med["weightless"],
+    }
+
+
+def _op_cost(n: int = 100_000, rounds: int = 5) -> dict:
+    """Value + gradient of the Ops alone over n wrinkled points: weighted against weightless.
+
+    Weightless: h(xi) and dh/dxi (:class:`evertcal.calib.ops.UniversalPairOp`) at xi in
+    (pi/2, 3); weighted: F, dF/dA, dF/dB (:class:`evertcal.calib.weight_ops.WeightedTipOp`)
+    at the same root moment split as A = 0.93 xi, B = 0.07 xi (the seed's weight share).
+    """
+    import pytensor
+    import pytensor.tensor as pt
+
+    from ..calib.ops import deflection_factor
+    from ..calib.weight_ops import weighted_deflection
+
+    xi = np.random.default_rng(0).uniform(np.pi / 2 + 1e-3, 3.0, n)
+    a, b = pt.dvector("a"), pt.dvector("b")
+    h = deflection_factor(a)
+    f = weighted_deflection(a, b)
+    fns = {
+        "weightless": (pytensor.function([a], [h.sum(), pytensor.grad(h.sum(), a)]), (xi,)),
+        "self_weight": (
+            pytensor.function([a, b], [f.sum(), *pytensor.grad(f.sum(), [a, b])]),
+            (0.93 * xi, 0.07 * xi),
+        ),
+    }
+    times: dict[str, list[float]] = {k: [] for k in fns}
+    for fn, args in fns.values():
+        fn(*args)
+    for _ in range(rounds):
+        for name, (fn, args) in fns.items():
+            t0 = time.perf_counter()
+            fn(*args)
+            times[name].append((time.perf_counter() - t0) / n * 1e9)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    return {
+        "n": n,
+        "weightless_ns_per_point": med["weightless"],
+        "self_weight_ns_per_point": med["self_weight"],
         "ratio": med["self_weight"] / med["weightless"],
     }
 

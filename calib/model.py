@@ -58,6 +58,13 @@ hinge forms where it collapses), while a tube that collapses early (f_s < 1,
 eversion creases) deflects as the plain law until it does. Such rows are thus
 modelled, never dropped.
 
+Physics options
+---------------
+``Settings.self_weight`` ("off" | "data"), ``Settings.pressure_accuracy`` and
+``Settings.radius_accuracy`` (errors in variables) are described, with their
+equations and the reasons for them, in :mod:`evertcal.calib.physics`. Their
+defaults build exactly the model above.
+
 What is left out
 ----------------
 Rows that inform no term are counted with their reason in

@@ -8,3 +8,6 @@ def test_self_weight_cost_reports_a_ratio_of_its_own_two_timings():
     assert r["tip_rows"] > 0 and r["weight_per_length_N_m"] == 0.07
     assert r["ratio"] == r["self_weight_logp_dlogp_us"] / r["weightless_logp_dlogp_us"]
     assert r["weightless_logp_dlogp_us"] > 0
+    op = r["op"]
+    assert op["ratio"] == op["self_weight_ns_per_point"] / op["weightless_ns_per_point"]
+    assert op["n"] > 0

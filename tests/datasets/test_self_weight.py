@@ -267,5 +267,12 @@ def test_calibrate_runs_on_a_table_with_weight(tmp_path, capsys):
     args = ["calibrate", str(path), "--materials", str(default_materials_path())]
     args += ["--out", str(out), "--draws", "100", "--tune", "100", "--chains", "2", "--json"]
     assert main(args) == 0
-    doc = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
     assert "modulus[LDPE]" in doc["parameters"] and out.exists()
+    # the table has weight but --self-weight was not given: the command and the run say so
+    assert "self-weight neglected (w = 0 in the model, though the data give" in captured.err
+    from evertcal.calib import fit, physics
+
+    record = physics.run_record(fit.load_run(out))
+    assert record["self_weight"] == "neglected" and "neglected" in record["loads"]
