@@ -338,8 +338,15 @@ def heldout_score(
     for label, value in (("nodes", nodes), ("factor_nodes", factor_nodes)):
         if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < 2:
             raise ValueError(f"{label} must be an integer >= 2, got {value!r}")
-    data = prepare(heldout)
     settings = run_settings(run)
+    if settings.self_weight != "off" or settings.pressure_accuracy or settings.radius_accuracy:
+        raise ValueError(
+            "held-out tubes are scored with the weightless model at exact conditions; a run "
+            f"fitted with self_weight={settings.self_weight!r}, pressure_accuracy="
+            f"{settings.pressure_accuracy!r} Pa, radius_accuracy={settings.radius_accuracy!r} m "
+            "cannot be scored by grouped cross-validation yet"
+        )
+    data = prepare(heldout)
     law = settings.law
     cache: dict = {}
     rows = []
