@@ -58,6 +58,13 @@ hinge forms where it collapses), while a tube that collapses early (f_s < 1,
 eversion creases) deflects as the plain law until it does. Such rows are thus
 modelled, never dropped.
 
+Physics options
+---------------
+``Settings.self_weight`` ("off" | "data"), ``Settings.pressure_accuracy`` and
+``Settings.radius_accuracy`` (errors in variables) are described, with their
+equations and the reasons for them, in :mod:`evertcal.calib.physics`. Their
+defaults build exactly the model above.
+
 What is left out
 ----------------
 Rows that inform no term are counted with their reason in
@@ -76,6 +83,7 @@ import numpy as np
 import xarray as xr
 
 from ..datasets.intervals import collapse_intervals
+from . import physics
 from .likelihood import interval_logp
 from .priors import PRIORS
 
@@ -97,6 +105,7 @@ SMOOTH = 0.005  # width of smoothmax(1, f): s = 1 + SMOOTH softplus((f - 1) / SM
 XI_CAP = np.pi * (1.0 - 1e-9)  # predictions are evaluated at most here: finite, huge
 UNBOUNDED_STEP = 0.05  # scale of f_s - a for specimens with no upper bound on f_s
 THRESHOLD_RESOLUTION = 0.05  # log-scale resolution of a collapse displacement (2 mm in 40)
+SELF_WEIGHT = ("off", "data")  # w = 0 in the model, or the dataset's weight_per_length
 
 
 @dataclass(frozen=True)
@@ -109,6 +118,9 @@ class Settings:
     threshold_resolution: float = THRESHOLD_RESOLUTION
     threshold_constructions: tuple[str, ...] = ("everted",)
     noise_groups: str = "group"
+    self_weight: str = "off"
+    pressure_accuracy: float = 0.0
+    radius_accuracy: float = 0.0
 
     def __post_init__(self):
         cons = self.threshold_constructions
@@ -133,6 +145,13 @@ class Settings:
             )
         if self.law not in ("comer", "seed-eq8"):
             raise ValueError(f"law must be 'comer' or 'seed-eq8', got {self.law!r}")
+        # physics options (self-weight, errors in variables): see calib/physics.py
+        if self.self_weight not in SELF_WEIGHT:
+            raise ValueError(f"self_weight must be one of {SELF_WEIGHT}, got {self.self_weight!r}")
+        for name, unit in (("pressure_accuracy", "Pa"), ("radius_accuracy", "m")):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be a finite number >= 0 {unit}, got {v!r}")
 
     def to_dict(self) -> dict:
         """The settings as a plain dict."""
@@ -155,6 +174,8 @@ class ModelData:
     obstacle: dict = field(default_factory=dict)
     collapse: dict = field(default_factory=dict)
     excluded: dict = field(default_factory=dict)
+    sweeps: list = field(default_factory=list)  # "specimen/scene", indexed by each term's "sweep"
+    accuracy: dict = field(default_factory=dict)  # the data's, per sweep / specimen (NaN: none)
 
     def coords(self) -> dict:
         """Coordinates for the PyMC model."""
@@ -177,11 +198,44 @@ class ModelData:
         return out
 
 
+def _weight(ds: xr.Dataset) -> np.ndarray:
+    """The rows' self-weight w in N/m (0 where the dataset has no such variable)."""
+    if "weight_per_length" in ds:
+        return np.nan_to_num(ds["weight_per_length"].values.astype(float), nan=0.0)
+    return np.zeros(ds.sizes["obs"])
+
+
+def _sweep_keys(ds: xr.Dataset) -> np.ndarray:
+    """Each row's sweep, ``"specimen/scene"`` (the errors-in-variables pressure groups)."""
+    spec = ds["specimen"].values.astype(str).astype(object)
+    return (spec + "/" + ds["scene"].values.astype(str).astype(object)).astype(str)
+
+
+def _largest(ds: xr.Dataset, name: str, keys: np.ndarray, names: list) -> np.ndarray:
+    """The largest given value of ``name`` over each group's rows (NaN where none is given)."""
+    out = np.full(len(names), np.nan)
+    if name not in ds:
+        return out
+    vals = ds[name].values.astype(float)
+    pos = {k: i for i, k in enumerate(names)}
+    for k, v in zip(keys, vals, strict=True):
+        if np.isfinite(v):
+            i = pos[k]
+            out[i] = v if np.isnan(out[i]) else max(out[i], v)
+    return out
+
+
 def _conditions(ds: xr.Dataset, idx: np.ndarray) -> dict:
-    return {
+    out = {
         k: ds[k].values[idx].astype(float)
         for k in ("load", "length", "pressure", "radius", "thickness")
     }
+    out["weight"] = _weight(ds)[idx]
+    keys = _sweep_keys(ds)
+    names = list(dict.fromkeys(keys))
+    pos = {k: i for i, k in enumerate(names)}
+    out["sweep"] = np.array([pos[k] for k in keys[idx]], dtype=int)
+    return out
 
 
 def prepare(ds: xr.Dataset) -> ModelData:
@@ -210,6 +264,11 @@ def prepare(ds: xr.Dataset) -> ModelData:
     data = ModelData(
         materials, constructions, spec_names, spec_material, spec_construction, tensile
     )
+    data.sweeps = list(dict.fromkeys(_sweep_keys(ds)))
+    data.accuracy = {
+        "pressure": _largest(ds, "pressure_accuracy", _sweep_keys(ds), data.sweeps),
+        "radius": _largest(ds, "radius_accuracy", ds["specimen"].values.astype(str), spec_names),
+    }
     used = np.zeros(ds.sizes["obs"], dtype=bool)
     excluded: dict[str, int] = {}
 
@@ -310,9 +369,21 @@ def prepare(ds: xr.Dataset) -> ModelData:
             "has_lo": c["held_obs"].values >= 0,
             "has_hi": c["outcome"].values.astype(bool),
         }
+        swept = [f"{a}/{b}" for a, b in zip(c["specimen"].values, c["scene"].values, strict=True)]
+        term["sweep"] = np.array([data.sweeps.index(k) for k in swept], dtype=int)
         for end in ("held", "collapsed"):
             for k in ("load", "length", "pressure", "radius", "thickness"):
                 term[f"{k}_{end}"] = np.nan_to_num(c[f"{k}_{end}"].values, nan=1.0)
+            rows = c[f"{end}_obs"].values.astype(int)
+            term[f"weight_{end}"] = np.where(rows >= 0, _weight(ds)[np.maximum(rows, 0)], 0.0)
+        # the root moment Q L + w L^2 / 2 as a fraction of pi p R^3 (Settings.self_weight)
+        for end, key, present, absent in (
+            ("held", "lo", term["has_lo"], 0.0),
+            ("collapsed", "hi", term["has_hi"], np.inf),
+        ):
+            sag = term[f"weight_{end}"] * term[f"length_{end}"] ** 2 / 2.0
+            sag = sag / (np.pi * term[f"pressure_{end}"] * term[f"radius_{end}"] ** 3)
+            term[f"{key}_weighted"] = np.where(present, term[key] + sag, absent)
         data.collapse = term
         step = ds["step"].values
         for i in range(term["n"]):
@@ -374,15 +445,21 @@ def _specimen_collapse_factors(data: ModelData, cf, scatter, members, spec_facto
     import pytensor.tensor as pt
 
     n_all = len(data.specimens)
-    lo, hi = np.zeros(n_all), np.full(n_all, np.inf)
     c = data.collapse
-    if c:
-        lo[c["spec"]] = c["lo"]
-        hi[c["spec"]] = c["hi"]
-    lo, hi = lo[members], hi[members]
+    if c and not isinstance(c["lo"], np.ndarray):  # latent conditions (calib/physics.py)
+        lo, hi, bounded = physics.member_brackets(c, n_all, members)
+        width = pt.switch(bounded, hi - lo, 1.0)
+        log_width = pt.log(width)
+    else:
+        lo, hi = np.zeros(n_all), np.full(n_all, np.inf)
+        if c:
+            lo[c["spec"]] = c["lo"]
+            hi[c["spec"]] = c["hi"]
+        lo, hi = lo[members], hi[members]
+        bounded = np.isfinite(hi)
+        width = np.where(bounded, hi - lo, 1.0)
+        log_width = np.log(width)
     n = members.size
-    bounded = np.isfinite(hi)
-    width = np.where(bounded, hi - lo, 1.0)
     # w = 0 is mid-bracket, or 5 % above the last held step where there is no upper bound
     w = pm.Flat("specimen_collapse_w", dims=dim)
     f_b = lo + width * pm.math.sigmoid(w)
@@ -390,7 +467,7 @@ def _specimen_collapse_factors(data: ModelData, cf, scatter, members, spec_facto
     f_s = pt.switch(bounded, f_b, f_u)
     log_jac = pt.switch(
         bounded,
-        np.log(width) + pt.log(pm.math.sigmoid(w)) + pt.log(pm.math.sigmoid(-w)),
+        log_width + pt.log(pm.math.sigmoid(w)) + pt.log(pm.math.sigmoid(-w)),
         np.log(UNBOUNDED_STEP) + w,
     )
     group = cf[data.spec_material[members], spec_factor[members]]
@@ -422,7 +499,10 @@ def build_model(data: ModelData, settings: Settings, functions=None):
         deflection_factor, slope_factor = functions
 
     law = settings.law
+    data = physics.weighted_data(data, settings)
+    weighted = settings.self_weight == "data"
     with pm.Model(coords=data.coords()) as model:
+        data = physics.latent_conditions(data, settings, model)  # errors in variables
         if np.isfinite(data.tensile).all():
             ratio = PRIORS["modulus_ratio"].pymc("modulus_ratio", dims="material")
             modulus = pm.Deterministic("modulus", ratio * data.tensile, dims="material")
@@ -476,7 +556,9 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 return sigma[data.spec_material[sp], data.spec_construction[sp]]
             return sigma[data.spec_material[sp]]
 
-        def tip_mean(sp, q, length, p, r, t):
+        def tip_mean(sp, q, length, p, r, t, w):
+            if weighted:  # y(Q, w) - y(0, w) at pressure p s (calib/physics.py)
+                return physics.weighted_tip_mean(q, length, p, r, t, w, e_s[sp], scale_s[sp], law)
             zeta = pt.minimum(q * length / (p * r**3) / scale_s[sp], XI_CAP)
             pref = q * length**3 / (3 * np.pi * e_s[sp] * t * r**3)
             return pref * deflection_factor(zeta, law), zeta
@@ -484,7 +566,13 @@ def build_model(data: ModelData, settings: Settings, functions=None):
         if data.tip:
             d = data.tip
             mu, _ = tip_mean(
-                d["spec"], d["load"], d["length"], d["pressure"], d["radius"], d["thickness"]
+                d["spec"],
+                d["load"],
+                d["length"],
+                d["pressure"],
+                d["radius"],
+                d["thickness"],
+                d["weight"],
             )
             pm.Normal(
                 "tip",
@@ -624,7 +712,7 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 for end, present in (("held", c["has_lo"]), ("collapsed", c["has_hi"])):
                     cond = (
                         c[f"{k}_{end}"][idx]
-                        for k in ("load", "length", "pressure", "radius", "thickness")
+                        for k in ("load", "length", "pressure", "radius", "thickness", "weight")
                     )
                     # capped at XI_CAP the deflection is huge but finite, so a collapse at the
                     # model's own hinge is certain without a jump in the log-density
