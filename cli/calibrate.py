@@ -20,6 +20,7 @@ from .args import (
     add_cluster_args,
     add_json,
     add_seed,
+    quantity,
 )
 
 __all__ = ["NEAR_HINGE", "print_summary", "register"]
@@ -65,6 +66,7 @@ def register(sub) -> None:
         default="nutpie",
         help="NUTS (nutpie, pymc) or an approximation (laplace, advi, fullrank_advi, smc)",
     )
+    add_physics_args(p)
     add_json(p)
     p.set_defaults(func=_cmd_calibrate)
 
@@ -85,6 +87,35 @@ def register(sub) -> None:
     add_seed(p, help="seed of the folds and refits (default 0)")
     add_cluster_args(p, "--cv refit")
     p.set_defaults(func=_cmd_compare)
+
+
+def add_physics_args(p) -> None:
+    """The physics options of the model (``calib.Settings``; see calib/physics.py)."""
+    p.add_argument(
+        "--self-weight",
+        choices=("off", "data"),
+        default="off",
+        metavar="WHICH",
+        help="self-weight in the model: 'off' (weightless tube; the run says it was "
+        "neglected) or 'data' (each row's weight_per_length, given or from the "
+        "material's areal density); one of %(choices)s (default %(default)s)",
+    )
+    p.add_argument(
+        "--pressure-accuracy",
+        type=quantity("pressure", "--pressure-accuracy"),
+        default=0.0,
+        metavar="P",
+        help="errors in variables: the gauge's accuracy, e.g. 0.345kPa; each sweep's true "
+        "pressure is latent around the recorded one with this sd (default 0: exact)",
+    )
+    p.add_argument(
+        "--radius-accuracy",
+        type=quantity("length", "--radius-accuracy"),
+        default=0.0,
+        metavar="R",
+        help="errors in variables: the radius's accuracy, e.g. 0.1mm; each specimen's true "
+        "radius is latent around the recorded one with this sd (default 0: exact)",
+    )
 
 
 def _cv_choice(text: str) -> str:
@@ -151,7 +182,7 @@ def _file_identity(path: Path):
 
 
 def _calibrate(args, out: Path) -> int:
-    from ..calib import adequacy, fit
+    from ..calib import adequacy, fit, physics
     from ..calib.model import Settings
     from ..datasets import load
 
@@ -159,6 +190,7 @@ def _calibrate(args, out: Path) -> int:
     settings = Settings(
         collapse_law=args.collapse_law,
         law=args.law,
+        self_weight=args.self_weight,
         straight_near_hinge=args.straight_near_hinge,
     )
     print(
@@ -168,6 +200,7 @@ def _calibrate(args, out: Path) -> int:
         file=sys.stderr,
         flush=True,
     )
+    print(f"physics: {physics.describe(settings, ds)}", file=sys.stderr, flush=True)
     tree = fit.calibrate(
         ds,
         settings,

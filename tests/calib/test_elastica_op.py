@@ -104,3 +104,15 @@ def test_model_tip_term_is_the_elastica(data):
     # and the gradient is finite everywhere at this point
     grad = model.compile_dlogp()(point)
     assert np.isfinite(grad).all()
+
+
+def test_elastica_with_errors_in_variables_has_a_finite_gradient(data):
+    # latent pressure and radius make both A and beta parameters: the Op's dY/dA is used
+    settings = Settings(
+        straight_near_hinge="elastica", pressure_accuracy=345.0, radius_accuracy=1e-4
+    )
+    model = build_model(data, settings)
+    point = model.initial_point()
+    assert np.isfinite(model.compile_logp()(point))
+    grad = model.compile_dlogp()(point)
+    assert np.isfinite(grad).all() and np.abs(grad).max() > 0

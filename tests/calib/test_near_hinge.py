@@ -87,3 +87,10 @@ def test_an_unknown_option_is_refused():
     assert NEAR_HINGE == ("scaled", "hinge", "elastica")
     with pytest.raises(ValueError, match=r"straight_near_hinge must be one of .*got 'xi/f'"):
         Settings(straight_near_hinge="xi/f")
+
+
+def test_the_elastica_refuses_self_weight():
+    # the large-rotation solver has no distributed load (forward/elastica.py)
+    with pytest.raises(ValueError, match=r"straight_near_hinge 'elastica' needs self_weight"):
+        Settings(straight_near_hinge="elastica", self_weight="data")
+    assert Settings(straight_near_hinge="elastica").self_weight == "off"

@@ -241,12 +241,18 @@ def test_the_model_data_take_a_table_with_weight(tmp_path):
     small.drop(columns="weight_per_length_N/m").to_csv(plain_path, index=False)
     data = prepare(ds)
     plain = prepare(load(plain_path, default_materials_path()))
-    # the weight is carried, not used yet: the model's data are those of the plain table
+    # the weight is carried beside the plain table's data, which it leaves unchanged; the
+    # model uses it only under Settings(self_weight="data") (tests/calib/test_physics.py)
+    weight_keys = {"weight", "weight_held", "weight_collapsed", "lo_weighted", "hi_weighted"}
     for term in ("tip", "collapse"):
         assert getattr(data, term).keys() == getattr(plain, term).keys()
         for key, value in getattr(data, term).items():
-            np.testing.assert_array_equal(value, getattr(plain, term)[key])
-    build_model(data, Settings())
+            if key not in weight_keys:
+                np.testing.assert_array_equal(value, getattr(plain, term)[key])
+    assert np.any(data.tip["weight"] > 0) and not np.any(plain.tip["weight"])
+    off, plain_model = build_model(data, Settings()), build_model(plain, Settings())
+    point = off.initial_point()
+    assert off.compile_logp()(point) == plain_model.compile_logp()(point)
 
 
 @pytest.mark.slow
@@ -261,5 +267,12 @@ def test_calibrate_runs_on_a_table_with_weight(tmp_path, capsys):
     args = ["calibrate", str(path), "--materials", str(default_materials_path())]
     args += ["--out", str(out), "--draws", "100", "--tune", "100", "--chains", "2", "--json"]
     assert main(args) == 0
-    doc = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
     assert "modulus[LDPE]" in doc["parameters"] and out.exists()
+    # the table has weight but --self-weight was not given: the command and the run say so
+    assert "self-weight neglected (w = 0 in the model, though the data give" in captured.err
+    from evertcal.calib import fit, physics
+
+    record = physics.run_record(fit.load_run(out))
+    assert record["self_weight"] == "neglected" and "neglected" in record["loads"]
