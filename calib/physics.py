@@ -59,8 +59,8 @@ groups; the errors-in-variables of pressure and radius) and discrepancy (none
 unless a discrepancy option says otherwise). :func:`evertcal.calib.fit.calibrate`
 saves it with the run (``attrs["physics"]``); :func:`run_record` reads it, or
 rebuilds it from the saved settings and data of a run written before it existed.
-The geometry and discrepancy entries read ``Settings.geometry`` and
-``Settings.discrepancy`` when those options exist.
+The geometry entry reads ``Settings.straight_near_hinge``; the discrepancy entry
+reads ``Settings.discrepancy`` when that option exists.
 
 The slope, profile-marker and obstacle terms are weightless only: a dataset
 with w > 0 on their rows raises ``ValueError`` under ``"data"`` rather than
@@ -162,10 +162,15 @@ def _loads(settings, ds) -> str:
 
 
 def _geometry(settings) -> str:
-    geometry = getattr(settings, "geometry", None)
-    if geometry in (None, "", "small-rotation", "small_rotation"):
-        return "small rotation (eq. 1 of the seed)"
-    return str(geometry)
+    near = getattr(settings, "straight_near_hinge", "scaled")
+    if near == "elastica":
+        return (
+            "large rotation (the elastica) for sweep tip deflections; small rotation "
+            "(eq. 1 of the seed) for slopes, profiles and obstacles"
+        )
+    if near == "hinge":
+        return "small rotation (eq. 1 of the seed), plain hinge at Q_max"
+    return "small rotation (eq. 1 of the seed); beyond Q_max xi_L / f scaled (f > 1)"
 
 
 def _span(settings, ds, which: str, scale: float, unit: str) -> str | None:

@@ -210,6 +210,17 @@ def test_the_record_says_whether_self_weight_was_used(sweeps, weighted):
     assert "radius per specimen, accuracy 0.1 mm" in eiv["error_models"]
 
 
+def test_the_record_names_the_geometry_of_each_near_hinge_option():
+    geometry = {
+        near: physics.record(Settings(straight_near_hinge=near))["geometry"]
+        for near in ("scaled", "hinge", "elastica")
+    }
+    assert "xi_L / f scaled" in geometry["scaled"]
+    assert "plain hinge" in geometry["hinge"]
+    assert geometry["elastica"].startswith("large rotation (the elastica)")
+    assert len(set(geometry.values())) == 3
+
+
 def test_a_run_without_a_physics_record_gets_one_rebuilt(weighted):
     settings = Settings(self_weight="data")
     tree = xr.DataTree.from_dict(
