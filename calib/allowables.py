@@ -187,6 +187,12 @@ def allowable(
             "the run has no collapse observations (its table has no 'collapsed' column), "
             "so it gives no collapse probability and no allowable"
         )
+    if params["collapse_law"] == "displacement" and params.get("discrepancy") is not None:
+        # the per-draw inversions below solve the law's own deflection for the threshold
+        raise ValueError(
+            "allowables under the displacement law are not available for a run with a "
+            "discrepancy term (discrepancy='hsgp'): its deflection is not the law's alone"
+        )
     z = float(ndtri(a))
     per = _per_draw(params, solve_for, z, cond)  # (n, c)
 

@@ -28,6 +28,14 @@ Collapse probability of a new tube, per draw:
 - a run without collapse observations (``collapse_law = "none"``) has no
   collapse probability.
 
+Model discrepancy (``Settings.discrepancy = "hsgp"``, :mod:`evertcal.calib.discrepancy`):
+a new tube of a group shares its group's delta_g(xi_L), drawn with the other
+parameters of the same posterior draw; it is not a per-tube variation. Its
+deflection (typical or its own) is the law's times exp(delta_g(xi_L)), at xi_L =
+Q L / (p R^3) clipped to the calibrated range, so under the displacement law it
+enters the collapse probability through y_typ as well. :func:`discrepancy_factor`
+gives that factor (None for a run without the term).
+
 Numpy only; never imports PyMC.
 """
 
@@ -43,6 +51,7 @@ __all__ = [
     "QUANTILES",
     "STATS",
     "check_group",
+    "discrepancy_factor",
     "draw_index",
     "flatten",
     "group_collapse_law",
@@ -228,7 +237,9 @@ def posterior_parameters(run, material, construction, *, max_draws=None, seed=0)
         and ``"collapse_spread"`` (sqrt(threshold_spread^2 + modulus_scatter^2), the
         log-sd of a new tube's deflection relative to its own threshold). Plus the
         strings ``"collapse_law"`` (``"load"``, ``"displacement"`` or ``"none"``) and
-        ``"law"`` (the curvature law).
+        ``"law"`` (the curvature law). ``"discrepancy"``: None for a run without the
+        term, else (grid, values), the group's delta on its xi grid, values of shape
+        (n_draws, n_grid) (see :func:`discrepancy_factor`).
 
     Raises
     ------
@@ -253,7 +264,15 @@ def posterior_parameters(run, material, construction, *, max_draws=None, seed=0)
         "wrinkle_scale": np.ones(E.size),
         "collapse_law": group_collapse_law(run, c),
         "law": settings.law,
+        "discrepancy": None,
     }
+    if "discrepancy" in post:
+        da = post["discrepancy"].sel(material=m, construction=c)
+        grid = np.asarray(da["discrepancy_xi"].values, dtype=np.float64)
+        values = np.ascontiguousarray(
+            da.transpose("chain", "draw", "discrepancy_xi").values, dtype=np.float64
+        ).reshape(-1, grid.size)
+        out["discrepancy"] = (grid, values if index is None else values[index])
     if out["collapse_law"] == "load":
         cf = post["collapse_factor"]
         cf = flatten(cf.sel({"material": m, _dim(cf, "factor_construction"): c}), index)
@@ -320,3 +339,19 @@ def new_tube(params: dict, z: np.ndarray) -> dict:
     elif params["collapse_law"] == "displacement":
         thr = col("displacement_threshold") * np.exp(col("threshold_spread") * z[2])
     return {"modulus": E, "collapse_factor": f, "wrinkle_scale": scale, "threshold": thr}
+
+
+def discrepancy_factor(params: dict, xi) -> np.ndarray | None:
+    """exp(delta_g(xi)) per draw at xi = Q L / (p R^3): shape (n_draws, *xi.shape), or None.
+
+    None for a run without a discrepancy term (the factor is 1). delta is
+    interpolated linearly on the posterior's grid and held at its edge values beyond
+    the calibrated xi range (:func:`evertcal.calib.discrepancy.interpolate_delta`).
+    """
+    from .discrepancy import interpolate_delta
+
+    term = params.get("discrepancy")
+    if term is None:
+        return None
+    grid, values = term
+    return np.exp(interpolate_delta(grid, values, xi))

@@ -66,6 +66,8 @@ KEY_PARAMETERS = (
     "sigma",
     "sigma_marker",
     "sigma_slope",
+    "discrepancy_amplitude",
+    "discrepancy_lengthscale",
 )
 UNITS = {
     "modulus": "Pa",

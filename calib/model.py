@@ -41,6 +41,14 @@ constructions that keep the load law (over the dimension
 construction). A table without collapse observations (no ``collapsed``
 column) builds no collapse parameter.
 
+Model discrepancy
+-----------------
+``Settings.discrepancy = "hsgp"`` multiplies the tip, slope and marker means, and the
+displacement law's bracket-end deflections, by exp(delta_g(xi_L)): a smooth function
+per (material, construction) with zero mean over the group's tip data, so that it
+leaves the modulus its constant (:mod:`evertcal.calib.discrepancy`, which gives the
+choices and the priors). ``"none"``, the default, builds none of it.
+
 Specimens
 ---------
 Each specimen has its own modulus, log E_s ~ Normal(log modulus[material], sigma_E).
@@ -76,6 +84,7 @@ import numpy as np
 import xarray as xr
 
 from ..datasets.intervals import collapse_intervals
+from .discrepancy import DISCREPANCIES
 from .likelihood import interval_logp
 from .priors import PRIORS
 
@@ -109,6 +118,7 @@ class Settings:
     threshold_resolution: float = THRESHOLD_RESOLUTION
     threshold_constructions: tuple[str, ...] = ("everted",)
     noise_groups: str = "group"
+    discrepancy: str = "none"  # or "hsgp": exp(delta(xi_L)) on deflections (.discrepancy)
 
     def __post_init__(self):
         cons = self.threshold_constructions
@@ -133,6 +143,11 @@ class Settings:
             )
         if self.law not in ("comer", "seed-eq8"):
             raise ValueError(f"law must be 'comer' or 'seed-eq8', got {self.law!r}")
+        # the model-discrepancy term (calib/discrepancy.py)
+        if self.discrepancy not in DISCREPANCIES:
+            raise ValueError(
+                f"discrepancy must be one of {DISCREPANCIES}, got {self.discrepancy!r}"
+            )
 
     def to_dict(self) -> dict:
         """The settings as a plain dict."""
@@ -405,6 +420,42 @@ def _smoothmax1(f):
     return 1.0 + SMOOTH * pt.softplus((f - 1.0) / SMOOTH)
 
 
+def _discrepancy(data: ModelData, settings: Settings, model):
+    """``apply(y, Q, L, p, R, spec)``: y exp(delta_g(xi_L)) at constant conditions, or y itself.
+
+    Builds the discrepancy's variables (:mod:`evertcal.calib.discrepancy`) over the
+    tip deflections' xi_L when ``settings.discrepancy == "hsgp"``.
+    """
+    if settings.discrepancy == "none":
+        return lambda y, q, length, p, r, sp: y  # today's model, graph for graph
+    import pytensor.tensor as pt
+
+    from .discrepancy import add_to_model, build_basis
+
+    if not data.tip:
+        raise ValueError(
+            f"discrepancy={settings.discrepancy!r} needs sweep tip deflections "
+            "(load, length or pressure sweeps) to be informed; the data have none"
+        )
+    d = data.tip
+    xi = d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3)
+    sp = d["spec"]
+    basis = build_basis(
+        xi,
+        data.spec_material[sp],
+        data.spec_construction[sp],
+        len(data.materials),
+        len(data.constructions),
+    )
+    delta = add_to_model(basis, model)
+
+    def apply(y, q, length, p, r, spec):
+        x = np.asarray(q * length / (p * r**3), dtype=np.float64)
+        return y * pt.exp(delta(x, data.spec_material[spec], data.spec_construction[spec]))
+
+    return apply
+
+
 def build_model(data: ModelData, settings: Settings, functions=None):
     """The PyMC model for ``data`` under ``settings``; only terms with data are built.
 
@@ -471,6 +522,9 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             "sigma", dims=("material", "construction") if by_group else "material"
         )
 
+        # the discrepancy factor exp(delta_g(xi_L)) of the deflection-type terms; 1 without
+        discrepancy = _discrepancy(data, settings, model)
+
         def sigma_of(sp):
             if by_group:
                 return sigma[data.spec_material[sp], data.spec_construction[sp]]
@@ -479,7 +533,7 @@ def build_model(data: ModelData, settings: Settings, functions=None):
         def tip_mean(sp, q, length, p, r, t):
             zeta = pt.minimum(q * length / (p * r**3) / scale_s[sp], XI_CAP)
             pref = q * length**3 / (3 * np.pi * e_s[sp] * t * r**3)
-            return pref * deflection_factor(zeta, law), zeta
+            return discrepancy(pref * deflection_factor(zeta, law), q, length, p, r, sp), zeta
 
         if data.tip:
             d = data.tip
@@ -506,9 +560,10 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 / (2 * np.pi * e_s[d["spec"]] * d["thickness"] * d["radius"] ** 3)
             )
             sigma_t = PRIORS["sigma_slope"].pymc("sigma_slope")
+            mu = pref * slope_factor(zeta, law)
             pm.Normal(
                 "slope",
-                mu=pref * slope_factor(zeta, law),
+                mu=discrepancy(mu, d["load"], d["length"], d["pressure"], d["radius"], d["spec"]),
                 sigma=sigma_t,
                 observed=d["y"],
                 dims="slope_obs",
@@ -541,6 +596,7 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 / (3 * np.pi * e_s[d["spec"]] * d["thickness"] * d["radius"] ** 3)
             )
             s, _ = shape(zeta, d["step"], d["x"] / d["length"])
+            s = discrepancy(s, d["load"], d["length"], d["pressure"], d["radius"], d["spec"])
             pm.Normal("marker", mu=pref * s, sigma=sigma_m, observed=d["y"], dims="marker_obs")
 
         if data.obstacle:

@@ -23,7 +23,7 @@ from scipy.special import ndtr
 
 from ..forward import deflection_factor
 from ..forward._validate import as_float
-from .draws import STATS, posterior_parameters
+from .draws import STATS, discrepancy_factor, posterior_parameters
 from .fit import run_settings
 from .kernels import map_tasks, summarise
 from .ranges import (
@@ -67,7 +67,8 @@ def evaluate(params: dict, load, length, pressure, radius, thickness):
     Notes
     -----
     y = Q L^3 / (3 pi E t R^3) h(Q L / (p s R^3)) with s = smoothmax(1, collapse_factor)
-    (:func:`evertcal.forward.tip_deflection` at pressure p s). Under the load law
+    (:func:`evertcal.forward.tip_deflection` at pressure p s), times the group's
+    exp(delta(xi_L)) of each draw where the run has a discrepancy term. Under the load law
     P = Phi((log(Q L / (pi p R^3)) - log f) / collapse_scatter); under the displacement
     law P = Phi((log y - log d) / collapse_spread), which is 1 where y is infinite:
     a new tube's threshold and modulus both vary (see :mod:`evertcal.calib.draws`).
@@ -101,6 +102,9 @@ def evaluate(params: dict, load, length, pressure, radius, thickness):
     y = deflection_factor(prob, params["law"])  # h(xi / s): +inf at and beyond the hinge
     y *= pref[None, :]
     y *= inv_e[:, None]
+    factor = discrepancy_factor(params, xi)  # the group's exp(delta(xi_L)), shared by new tubes
+    if factor is not None:
+        y *= factor
     tiny = (pref == 0.0) & (Q > 0.0)  # an underflowed prefactor: inf at the hinge, not 0 * inf
     if tiny.any():
         cols = y[:, tiny]

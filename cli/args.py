@@ -57,6 +57,7 @@ class Choices:
 COLLAPSE_LAWS = Choices(".calib.model", "COLLAPSE_LAWS")
 CURVATURE_LAWS = Choices(".forward._validate", "LAWS")
 SAMPLERS = Choices(".calib.fit", "SAMPLERS")
+DISCREPANCIES = Choices(".calib.discrepancy", "DISCREPANCIES")
 
 
 def add_choice(

@@ -14,6 +14,7 @@ from ..jsonout import dumps
 from .args import (
     COLLAPSE_LAWS,
     CURVATURE_LAWS,
+    DISCREPANCIES,
     SAMPLERS,
     add_choice,
     add_cluster_args,
@@ -32,6 +33,15 @@ def register(sub) -> None:
     add_choice(p, "--collapse-law", choices=COLLAPSE_LAWS, metavar="LAW", default="load")
     add_choice(
         p, "--law", choices=CURVATURE_LAWS, metavar="LAW", default="comer", help="curvature law"
+    )
+    add_choice(
+        p,
+        "--discrepancy",
+        choices=DISCREPANCIES,
+        metavar="KIND",
+        default="none",
+        help="model-discrepancy term on the log deflection: none, or hsgp (a smooth "
+        "function of xi_L per material and construction; see evertcal.calib.discrepancy)",
     )
     p.add_argument(
         "--out",
@@ -142,7 +152,7 @@ def _calibrate(args, out: Path) -> int:
     from ..datasets import load
 
     ds = load(args.data, materials=args.materials)
-    settings = Settings(collapse_law=args.collapse_law, law=args.law)
+    settings = Settings(collapse_law=args.collapse_law, law=args.law, discrepancy=args.discrepancy)
     print(
         f"calibrating {ds.sizes['obs']} rows of {args.data} "
         f"(collapse law: {args.collapse_law}, {args.chains} chains x {args.draws} draws, "

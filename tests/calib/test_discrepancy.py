@@ -1,0 +1,257 @@
+"""The model-discrepancy term: off is today's model, on is its numpy twin; priors, input, draws.
+
+No sampling here (the recovery tests are in test_discrepancy_recovery.py, marked slow).
+"""
+
+import json
+
+import numpy as np
+import pymc as pm
+import pytensor
+import pytest
+from scipy import stats
+
+from evertcal import forward
+from evertcal.calib import discrepancy as dc
+from evertcal.calib.draws import discrepancy_factor, posterior_parameters
+from evertcal.calib.model import SMOOTH, Settings, build_model, prepare
+from evertcal.calib.prediction import evaluate
+from evertcal.datasets import load_default
+from evertcal.testing import hand_run
+
+RTOL = 1e-10  # graph against numpy twin: rounding of a few hundred terms
+
+
+@pytest.fixture(scope="module")
+def ds():
+    return load_default()
+
+
+@pytest.fixture(scope="module")
+def data(ds):
+    keep = np.isin(ds["scene"].values, ["load_sweep", "pressure_sweep", "profile"])
+    return prepare(ds.isel(obs=np.flatnonzero(keep)))
+
+
+def _random_point(model, seed):
+    rng = np.random.default_rng(seed)
+    point = model.initial_point()
+    return {k: v + rng.normal(0, 0.3, v.shape) for k, v in point.items()}
+
+
+def _values(model, names, point):
+    outs = model.replace_rvs_by_values([model[n] for n in names])
+    fn = pytensor.function(model.value_vars, outs, on_unused_input="ignore")
+    return fn(**{k: v for k, v in point.items()})
+
+
+def test_off_is_the_default_and_adds_nothing(data):
+    assert Settings().discrepancy == "none"
+    model = build_model(data, Settings())
+    names = [v.name for v in model.free_RVs + model.deterministics]
+    assert not [n for n in names if "discrepancy" in n]
+    assert not [c for c in model.coords if "discrepancy" in c]
+
+
+def test_on_with_zero_coefficients_is_todays_model_plus_its_priors(data):
+    """delta = 0 when every coefficient is 0: each data term's log-density is today's."""
+    off = build_model(data, Settings())
+    on = build_model(data, Settings(discrepancy="hsgp"))
+    point = _random_point(on, 5)
+    point["discrepancy_coef"] = np.zeros_like(point["discrepancy_coef"])
+    shared = {k: v for k, v in point.items() if k in off.initial_point()}
+    a, b = off.point_logps(shared, round_vals=20), on.point_logps(point, round_vals=20)
+    for term in ("tip", "marker", "specimen_collapse_prior"):
+        np.testing.assert_allclose(b[term], a[term], rtol=RTOL)
+    assert set(b) - set(a) == {
+        "discrepancy_amplitude",
+        "discrepancy_lengthscale",
+        "discrepancy_coef",
+    }
+
+
+def _delta_twin(data, point_values, m, c_box):
+    """delta at the tip observations from PyMC's own HSGP pieces, centred per group."""
+    eta, ell, beta = point_values
+    d = data.tip
+    xi = d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3)
+    mat, con = data.spec_material[d["spec"]], data.spec_construction[d["spec"]]
+    gp = pm.gp.HSGP(m=[m], c=c_box, cov_func=pm.gp.cov.ExpQuad(1, ls=ell))
+    phi, sqrt_psd = gp.prior_linearized(xi[:, None])
+    phi, sqrt_psd = phi.eval(), sqrt_psd.eval()  # sqrt_psd at unit amplitude
+    out = np.empty(xi.size)
+    for i in range(len(data.materials)):
+        for k in range(len(data.constructions)):
+            g = (mat == i) & (con == k)
+            if g.any():
+                centred = phi[g] - phi[g].mean(axis=0)
+                out[g] = centred @ (eta[i, k] * sqrt_psd * beta[i, k])
+    return out, xi, mat, con
+
+
+def test_tip_term_equals_a_twin_built_from_pymcs_hsgp(data):
+    model = build_model(data, Settings(discrepancy="hsgp"))
+    point = _random_point(model, 7)
+    names = (
+        "discrepancy_amplitude",
+        "discrepancy_lengthscale",
+        "discrepancy_coef",
+        "specimen_log_modulus",
+        "specimen_collapse_factor",
+        "sigma",
+    )
+    eta, ell, beta, log_e, f_s, sigma = _values(model, names, point)
+    m = model.coords["discrepancy_basis"].__len__()
+    d = data.tip
+    xi = d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3)
+    lo, hi = dc.lengthscale_range(np.ptp(xi))
+    m_ref, c_ref = pm.gp.hsgp_approx.approx_hsgp_hyperparams(
+        [xi.min(), xi.max()], [lo, hi], "expquad"
+    )
+    assert m == m_ref
+    delta, xi, mat, con = _delta_twin(data, (eta, ell, beta), m, c_ref)
+    # the discrepancy is orthogonal to constants over each group's data (the modulus's)
+    for i, k in set(zip(mat, con, strict=True)):
+        g = (mat == i) & (con == k)
+        assert abs(delta[g].mean()) < 1e-12 * max(1.0, np.abs(delta[g]).max())
+    assert np.abs(delta).max() > 1e-3  # a random point has a visible discrepancy
+    scale = 1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH)
+    sp = d["spec"]
+    y0 = forward.tip_deflection(
+        d["load"],
+        d["length"],
+        d["pressure"] * scale[sp],
+        d["radius"],
+        d["thickness"],
+        np.exp(log_e[sp]),
+    )
+    sd = sigma[data.spec_material[sp], data.spec_construction[sp]]
+    twin = stats.norm.logpdf(d["y"], y0 * np.exp(delta), sd).sum()
+    np.testing.assert_allclose(model.point_logps(point, round_vals=20)["tip"], twin, rtol=RTOL)
+
+
+def test_the_grid_deterministic_is_the_same_function(data):
+    """The posterior's delta grid equals the basis evaluated there (what predictions read)."""
+    model = build_model(data, Settings(discrepancy="hsgp"))
+    point = _random_point(model, 11)
+    eta, ell, beta, grid_delta = _values(
+        model,
+        ("discrepancy_amplitude", "discrepancy_lengthscale", "discrepancy_coef", "discrepancy"),
+        point,
+    )
+    d = data.tip
+    xi = d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3)
+    sp = d["spec"]
+    basis = dc.build_basis(
+        xi, data.spec_material[sp], data.spec_construction[sp], len(data.materials), 2
+    )
+    grid = np.asarray(model.coords["discrepancy_xi"], dtype=float)
+    np.testing.assert_allclose(grid, np.linspace(xi.min(), xi.max(), dc.GRID_POINTS))
+    for i in range(len(data.materials)):
+        for k in range(2):
+            w = beta[i, k] * basis.sqrt_psd(eta[i, k], ell)
+            np.testing.assert_allclose(
+                grid_delta[i, k], basis.centred(grid, i, k) @ w, rtol=1e-12, atol=1e-14
+            )
+
+
+def test_basis_is_pymcs_laplacian_eigenbasis():
+    xi = np.linspace(0.4, 3.0, 37)
+    basis = dc.build_basis(xi, np.zeros(37, int), np.zeros(37, int), 1, 1)
+    L = np.array([basis.half_width])
+    eig = pm.gp.hsgp_approx.calc_eigenvalues(L, [basis.m])
+    ref = pm.gp.hsgp_approx.calc_eigenvectors(
+        (xi - basis.centre)[:, None], L, eig, [basis.m]
+    ).eval()
+    np.testing.assert_allclose(basis.phi(xi), ref, rtol=1e-12, atol=1e-14)
+    psd = pm.gp.cov.ExpQuad(1, ls=0.9).power_spectral_density(np.sqrt(eig)).eval()
+    np.testing.assert_allclose(basis.sqrt_psd(1.0, 0.9), np.sqrt(psd), rtol=1e-12)
+    # beyond the data the basis is held at the range's edges
+    np.testing.assert_array_equal(basis.phi([0.0, 9.0]), basis.phi([0.4, 3.0]))
+
+
+def test_priors_are_the_documented_ones():
+    lam = -np.log(dc.AMPLITUDE_TAIL) / dc.AMPLITUDE_UPPER
+    amp = stats.expon(scale=1 / lam)
+    np.testing.assert_allclose(amp.sf(0.2), 0.05, rtol=1e-12)  # PC prior: P(eta > 0.2) = 5 %
+    span = 2.0
+    ell = stats.invgamma(dc.LENGTHSCALE_ALPHA, scale=dc.LENGTHSCALE_BETA * span)
+    # "bounded below by the data's range": 1 % below 0.4 Delta, 1 % above 2 Delta (2 digits)
+    assert abs(ell.cdf(0.4 * span) - 0.01) < 0.003
+    assert abs(ell.sf(2.0 * span) - 0.01) < 0.003
+    lo, hi = dc.lengthscale_range(span)
+    np.testing.assert_allclose(ell.cdf([lo, hi]), [0.01, 0.99], rtol=1e-9)
+
+
+def test_model_priors_equal_scipy(data):
+    model = build_model(data, Settings(discrepancy="hsgp"))
+    point = _random_point(model, 3)
+    eta, ell = _values(model, ("discrepancy_amplitude", "discrepancy_lengthscale"), point)
+    d = data.tip
+    span = np.ptp(d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3))
+    logps = model.point_logps(point, round_vals=20)
+    lam = -np.log(dc.AMPLITUDE_TAIL) / dc.AMPLITUDE_UPPER
+    # the log-transforms' Jacobians: log eta and log ell are the value variables
+    want = stats.expon(scale=1 / lam).logpdf(eta).sum() + np.log(eta).sum()
+    np.testing.assert_allclose(logps["discrepancy_amplitude"], want, rtol=RTOL)
+    ig = stats.invgamma(dc.LENGTHSCALE_ALPHA, scale=dc.LENGTHSCALE_BETA * span)
+    np.testing.assert_allclose(
+        logps["discrepancy_lengthscale"], ig.logpdf(ell) + np.log(ell), rtol=RTOL
+    )
+
+
+def test_bad_settings_and_data_are_refused(ds, data):
+    with pytest.raises(
+        ValueError, match=r"discrepancy must be one of \('none', 'hsgp'\), got 'gp'"
+    ):
+        Settings(discrepancy="gp")
+    profile_only = prepare(ds.isel(obs=np.flatnonzero(ds["scene"].values == "profile")))
+    with pytest.raises(ValueError, match=r"discrepancy='hsgp' needs sweep tip deflections"):
+        build_model(profile_only, Settings(discrepancy="hsgp"))
+    with pytest.raises(ValueError, match=r"two or more distinct xi_L .* got 1 observations"):
+        dc.build_basis([1.0], [0], [0], 1, 1)
+    with pytest.raises(ValueError, match=r"got 3 observations spanning \[1, 1\]"):
+        dc.build_basis([1.0, 1.0, 1.0], [0, 0, 0], [0, 0, 0], 1, 1)
+
+
+def test_the_settings_record_the_choice():
+    s = Settings(discrepancy="hsgp")
+    assert json.loads(json.dumps(s.to_dict()))["discrepancy"] == "hsgp"
+    assert Settings(**s.to_dict()) == s
+
+
+def test_interpolation_matches_numpy_and_holds_the_edges():
+    rng = np.random.default_rng(0)
+    grid = np.linspace(0.5, 3.0, 41)
+    values = rng.normal(size=(5, 41))
+    xi = np.array([0.1, 0.5, 0.77, 1.9, 3.0, 4.0])
+    got = dc.interpolate_delta(grid, values, xi)
+    for k in range(5):
+        np.testing.assert_allclose(got[k], np.interp(xi, grid, values[k]), rtol=1e-14)
+
+
+def _with_discrepancy(run, delta_of_xi):
+    grid = np.linspace(1.0, 2.5, dc.GRID_POINTS)
+    post = run["posterior"].to_dataset()
+    shape = (post.sizes["chain"], post.sizes["draw"], post.sizes["material"], 2, grid.size)
+    scale = np.random.default_rng(2).uniform(0.5, 1.5, shape[:2])[..., None, None, None]
+    values = np.broadcast_to(delta_of_xi(grid), shape) * scale
+    post["discrepancy"] = (("chain", "draw", "material", "construction", "discrepancy_xi"), values)
+    post = post.assign_coords(discrepancy_xi=grid)
+    run["posterior"] = post
+    return run, scale.reshape(-1)
+
+
+def test_new_tube_predictions_carry_the_groups_discrepancy():
+    base = hand_run(draws=30)
+    run, scale = _with_discrepancy(hand_run(draws=30), lambda x: 0.1 * (x - 1.75))
+    params = posterior_parameters(run, "LDPE", "everted")
+    assert posterior_parameters(base, "LDPE", "everted")["discrepancy"] is None
+    assert discrepancy_factor(posterior_parameters(base, "LDPE", "everted"), 1.0) is None
+    Q, L, p, R, t = 0.1, 0.3, 10e3, 0.0127, 50.8e-6
+    xi = Q * L / (p * R**3)
+    assert 1.0 < xi < 2.5
+    _, y0 = evaluate(posterior_parameters(base, "LDPE", "everted"), Q, L, p, R, t)
+    _, y1 = evaluate(params, Q, L, p, R, t)
+    # the same draws of everything else (hand_run's seed), times exp(delta(xi)) per draw
+    np.testing.assert_allclose(y1, y0 * np.exp(0.1 * (xi - 1.75) * scale), rtol=1e-12)
