@@ -82,7 +82,14 @@ from scipy import special
 
 from ..forward import tip_deflection
 from .cluster import connect, map_indexed
-from .draws import draw_index, flatten, posterior, posterior_parameters, smoothmax1
+from .draws import (
+    discrepancy_factor,
+    draw_index,
+    flatten,
+    posterior,
+    posterior_parameters,
+    smoothmax1,
+)
 from .fit import calibrate, run_settings
 from .likelihood import interval_logp_np
 from .model import XI_CAP, Settings, prepare
@@ -202,18 +209,26 @@ def _flat_sigma(post: xr.Dataset, material: str, construction: str, index=None) 
     return flatten(sig.sel(sel), index)
 
 
-def _unit_deflection(term: dict, rows, scale, law: str, end: str = "") -> np.ndarray:
-    """Modelled tip deflection at E = 1 for wrinkle scale ``scale`` (..., 1), rows last.
+def _unit_deflection(
+    term: dict, rows, scale, law: str, end: str = "", params: dict | None = None
+) -> np.ndarray:
+    """Modelled tip deflection at E = 1 for wrinkle scale ``scale`` (S, ..., 1), rows last.
 
     The model's xi_L / s is capped at XI_CAP (huge but finite near the hinge): the
-    pressure is raised to at least Q L / (R^3 XI_CAP), which is the same thing.
+    pressure is raised to at least Q L / (R^3 XI_CAP), which is the same thing. A run
+    with a discrepancy term multiplies it by each draw's exp(delta_g(xi_L)), which the
+    held-out tube shares with its group (:mod:`evertcal.calib.draws`).
     """
     q, length, p, r, t = (
         np.asarray(term[f"{k}{end}"], dtype=np.float64)[rows]
         for k in ("load", "length", "pressure", "radius", "thickness")
     )
     p_eff = np.maximum(p * scale, q * length / (r**3 * XI_CAP))
-    return tip_deflection(q, length, p_eff, r, t, 1.0, law=law)
+    y = tip_deflection(q, length, p_eff, r, t, 1.0, law=law)
+    factor = None if params is None else discrepancy_factor(params, q * length / (p * r**3))
+    if factor is None:
+        return y
+    return y * factor.reshape((factor.shape[0],) + (1,) * (y.ndim - 2) + factor.shape[1:])
 
 
 def _gauss_newton_centre(a, y, sigma, m, tau, iters=4):
@@ -398,13 +413,13 @@ def _specimen_logp(p, tip, t_rows, col, c_rows, law, nodes):
         log_pb = interval_logp_np(lo, hi, p["collapse_factor"], p["collapse_scatter"])
         given = _load_tip(p, tip, t_rows, y, law, nodes, f_nodes, lo, hi)
         return log_pb + given, whole, log_pb
-    a = _unit_deflection(tip, t_rows, np.ones((S, 1)), law)
+    a = _unit_deflection(tip, t_rows, np.ones((S, 1)), law, params=p)
     if p["collapse_law"] != "displacement" or not c_rows.size:
         joint, _ = _integrate_modulus(a, y, sigma, m, tau, None, nodes)
         return joint, joint, zeros
     ends = []
     for end, present, absent in (("held", "has_lo", 0.0), ("collapsed", "has_hi", np.inf)):
-        unit = _unit_deflection(col, c_rows, np.ones((S, 1)), law, f"_{end}")  # (S, b)
+        unit = _unit_deflection(col, c_rows, np.ones((S, 1)), law, f"_{end}", p)  # (S, b)
         ends.append(np.where(col[present][c_rows], unit, absent))
     thr = p["displacement_threshold"][:, None, None]
     spread = p["threshold_spread"][:, None, None]
@@ -430,7 +445,7 @@ def _load_tip(p, tip, t_rows, y, law, nodes, f_nodes, lo, hi):
         z_hi = (np.log(hi) - np.log(cf)) / scat
     z, w = _cdf_nodes(z_lo, z_hi, f_nodes)  # (S, nf), (nf,)
     scale = smoothmax1(cf[:, None] * np.exp(scat[:, None] * z))
-    a = _unit_deflection(tip, t_rows, scale[..., None], law)  # (S, nf, n)
+    a = _unit_deflection(tip, t_rows, scale[..., None], law, params=p)  # (S, nf, n)
     col = (slice(None), None)
     tip_f, _ = _integrate_modulus(
         a, y, p["sigma"][col], np.log(p["modulus"])[col], p["modulus_scatter"][col], None, nodes

@@ -255,3 +255,45 @@ def test_new_tube_predictions_carry_the_groups_discrepancy():
     _, y1 = evaluate(params, Q, L, p, R, t)
     # the same draws of everything else (hand_run's seed), times exp(delta(xi)) per draw
     np.testing.assert_allclose(y1, y0 * np.exp(0.1 * (xi - 1.75) * scale), rtol=1e-12)
+
+
+@pytest.mark.parametrize("law", ["load", "displacement"])
+def test_heldout_score_carries_the_discrepancy(ds, law):
+    """A constant delta = c is a modulus E exp(-c): y scales as 1 / E (Comer's law)."""
+    import xarray as xr
+
+    from evertcal.calib import crossval as cv
+
+    c = 0.15
+
+    def make(delta: bool, shift: bool):
+        run = hand_run(law, draws=40)
+        post = run["posterior"].to_dataset()
+        n_m = post.sizes["material"]
+        post = post.assign_coords(construction=["everted", "straight"])  # as a real run has
+        post["sigma"] = (
+            ("chain", "draw", "material", "construction"),
+            np.full((2, 40, n_m, 2), 2e-3),
+        )
+        if delta:
+            grid = np.linspace(0.1, 4.0, dc.GRID_POINTS)
+            post["discrepancy"] = (
+                ("chain", "draw", "material", "construction", "discrepancy_xi"),
+                np.full((2, 40, n_m, 2, grid.size), c),
+            )
+            post = post.assign_coords(discrepancy_xi=grid)
+        if shift:
+            post["modulus"] = post["modulus"] * np.exp(-c)
+        run["posterior"] = xr.DataTree(post)
+        return run
+
+    names = ["LDPE-everted-load-1", "LDPE-straight-load-1"]
+    specimens = ds["specimen"].values.astype(str)
+    held = ds.isel(obs=np.flatnonzero(np.isin(specimens, names)))
+    a = cv.heldout_score(make(True, False), held)
+    b = cv.heldout_score(make(False, True), held)
+    plain = cv.heldout_score(make(False, False), held)
+    assert [r["specimen"] for r in a] == names
+    for ra, rb, rp in zip(a, b, plain, strict=True):
+        np.testing.assert_allclose(ra["logp"], rb["logp"], rtol=1e-9)
+        assert np.abs(ra["logp"] - rp["logp"]).max() > 1.0  # the term is not ignored
