@@ -201,10 +201,21 @@ def add_to_model(basis: Basis, coords_model):
         "discrepancy_coef", 0.0, 1.0, dims=("material", "construction", "discrepancy_basis")
     )
     weights = beta * basis.sqrt_psd(eta[..., None], ell, module=pt)  # (M, C, m)
+    n_mat, n_con = basis.means.shape[:2]
+    groups = n_mat * n_con
+    w = weights.reshape((groups, basis.m))
+    # delta_g(x) = phi(x) . w_g - mean_g . w_g: dense products, no per-row gather of w
+    shift = (basis.means.reshape(groups, basis.m) * w).sum(axis=-1)  # (G,)
 
     def delta(xi, material, construction):
-        phi = basis.centred(xi, material, construction)  # a constant (n, m)
-        return (phi * weights[material, construction]).sum(axis=-1)
+        g = np.asarray(material) * n_con + np.asarray(construction)
+        # each distinct (xi, group) once: a profile step's markers share their xi_L
+        pairs, inverse = np.unique(
+            np.column_stack([np.asarray(xi, dtype=np.float64), g]), axis=0, return_inverse=True
+        )
+        onehot = (pairs[:, 1:2].astype(int) == np.arange(groups)).astype(np.float64)
+        at = (pt.dot(basis.phi(pairs[:, 0]), w.T) * onehot).sum(axis=-1) - pt.dot(onehot, shift)
+        return at[inverse.reshape(-1)]
 
     grid = basis.grid()
     on_grid = (basis.phi(grid)[None, None] - basis.means[:, :, None]) * weights[:, :, None]

@@ -6,7 +6,9 @@ gives
 - the tip deflection of the group's typical (median) specimen: modulus
   ``modulus[material]`` and collapse factor ``collapse_factor[m, c]``, whose
   smoothmax(1, f) scales wrinkling as in the model,
-  y = forward.tip_deflection(Q, L, p s, R, t, E), +inf at and beyond the hinge;
+  y = forward.tip_deflection(Q, L, p s, R, t, E), +inf at and beyond the hinge,
+  times exp(delta_g(xi_L)) where the run has a discrepancy term (the group's,
+  shared by every tube of it; :mod:`evertcal.calib.discrepancy`);
 - the probability that a new specimen collapses, with every per-tube variation of
   the run (the one definition of a new tube is in :mod:`evertcal.calib.draws`):
 
