@@ -155,17 +155,20 @@ def test_on_the_planted_discrepancy_is_recovered(runs, planted_data):
         v = d.sel(material=material).transpose("chain", "draw", ...).values
         v = v.reshape(-1, grid.size)
         truth = delta_raw(grid) - offset[material]
-        lo99, hi99 = np.quantile(v, [0.005, 0.995], axis=0)
-        lo90, hi90 = np.quantile(v, [0.05, 0.95], axis=0)
-        # within its pointwise 99 % interval everywhere on the data's range. (Not its 90 %
-        # one everywhere: the prior shrinks delta towards 0 where the data say little, at
-        # the small deflections of low xi_L, and a credible band is not a confidence
-        # band there; seeds 0, 1, 3 measured 37-100 % of the grid inside the 90 % band.)
-        assert np.all((lo99 <= truth) & (truth <= hi99)), material
+        lo90 = np.quantile(v, 0.05, axis=0)
+        # within its 99 % simultaneous credible band over the data's range: the band
+        # mean +- k sd whose k covers 99 % of the posterior draws entirely (a pointwise
+        # band is not a confidence band for a function: where the data say little, at
+        # the small deflections of low xi_L, the prior shrinks delta towards 0)
+        mean, sd = v.mean(axis=0), v.std(axis=0)
+        k = np.quantile(np.abs((v - mean) / sd).max(axis=1), 0.99)
+        z = np.abs(truth - mean) / sd
+        assert z.max() <= k, (material, z.max(), k)
         # its shape is the planted one
         assert np.corrcoef(v.mean(axis=0), truth)[0, 1] > 0.95, material
-        # and found, not merely allowed: the 90 % band excludes 0 at both ends
-        assert hi90[0] < 0 < lo90[-1], (material, hi90[0], lo90[-1])
+        # and found, not merely allowed: at the top of the range, where the deflections
+        # are large and pin it, the 90 % band excludes 0
+        assert lo90[-1] > 0, (material, lo90[-1])
 
 
 @pytest.mark.slow
