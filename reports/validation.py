@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..calib.draws import posterior_parameters
+from ..calib.draws import discrepancy_factor, posterior_parameters
 from ..datasets.seed import implied_collapse_factors, reported, reported_value
 from . import plots
 from .report_common import SCENE_TITLES
@@ -88,17 +88,23 @@ def typical_bands(
 
     The tip deflection (``position`` None) or the deflection profile at ``position`` (m from
     the tip), per draw of :func:`typical_specimen`: ``forward.tip_deflection(Q, L, p s, R, t,
-    E)``, the draws along a new first axis. The conditions broadcast against one another
-    (a curve's varying condition has shape (1, n)).
+    E)``, the draws along a new first axis, times the group's exp(delta(xi_L)) where the
+    run has a discrepancy term. The conditions broadcast against one another (a curve's
+    varying condition has shape (1, n)).
     """
     from .. import forward
 
-    E, s = typical_specimen(tree, material, construction)
+    params = posterior_parameters(tree, material, construction, max_draws=MAX_DRAWS, seed=0)
+    E, s = params["modulus"], params["wrinkle_scale"]
     p_eff = pressure * s[:, None]
     if position is None:
         y = forward.tip_deflection(load, length, p_eff, radius, thickness, E[:, None])
     else:
         y = forward.deflection_profile(position, load, length, p_eff, radius, thickness, E[:, None])
+    xi = np.asarray(load * length / (pressure * np.asarray(radius) ** 3), dtype=np.float64)
+    factor = discrepancy_factor(params, np.broadcast_to(xi, y.shape)[0])  # axis 0: draws
+    if factor is not None:
+        y = y * factor
     return plots.bands(y * 1e3)
 
 

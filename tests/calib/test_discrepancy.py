@@ -297,3 +297,26 @@ def test_heldout_score_carries_the_discrepancy(ds, law):
     for ra, rb, rp in zip(a, b, plain, strict=True):
         np.testing.assert_allclose(ra["logp"], rb["logp"], rtol=1e-9)
         assert np.abs(ra["logp"] - rp["logp"]).max() > 1.0  # the term is not ignored
+
+
+def test_the_reports_deflection_bands_carry_the_discrepancy():
+    from evertcal.reports import validation
+
+    base = hand_run(draws=30)
+    run, scale = _with_discrepancy(hand_run(draws=30), lambda x: 0.1 * (x - 1.75))
+    q = np.linspace(0.05, 0.12, 5)[None, :]  # a load sweep, as the report draws it
+    args = ("LDPE", "everted", q, 0.3, 10e3, 0.0127, 50.8e-6)
+    with_term, without = validation.typical_bands(run, *args), validation.typical_bands(base, *args)
+    xi = q[0] * 0.3 / (10e3 * 0.0127**3)
+    assert xi.min() < 1.0 < xi.max()  # the first point lies below the grid: its edge value
+    # bands of y exp(delta), delta = 0.1 (clip(xi, 1, 2.5) - 1.75) s per draw
+    ratio = np.exp(0.1 * (np.clip(xi, 1.0, 2.5) - 1.75))
+    assert set(with_term) == set(without)
+    for key in with_term:
+        lo, hi = (
+            np.minimum(ratio ** scale.min(), ratio ** scale.max()),
+            np.maximum(ratio ** scale.min(), ratio ** scale.max()),
+        )
+        got = with_term[key] / without[key]
+        assert np.all((got >= lo * (1 - 1e-9)) & (got <= hi * (1 + 1e-9))), key
+        assert not np.allclose(got, 1.0)
