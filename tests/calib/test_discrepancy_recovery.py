@@ -15,8 +15,9 @@ Planted size: delta_raw = 0.5 (xi / pi)^2, centred about +-0.17 over xi_L in
 [0.66, 2.64] (a deflection that grows faster with load than the law's). Measured over
 seeds 0, 1 and 3 (2 chains x 400 draws): off, the upper end of every modulus's 90 %
 interval lay 2.5-4.6 % below the truth; on, every interval covered it (its ends within
-0.976-1.027 of the truth), and the planted delta lay within the 99 % pointwise band.
-SEED is the seed of those three whose discrepancy was recovered worst.
+0.976-1.027 of the truth), and the planted delta's largest distance from the posterior
+mean was 1.7, 2.6 and 1.4 posterior sd, inside the 99 % simultaneous band (k = 3.1-3.5
+sd). SEED is the seed of those three whose discrepancy was recovered worst.
 """
 
 import numpy as np
