@@ -102,6 +102,7 @@ class Basis:
     xi_min: float
     xi_max: float
     means: np.ndarray  # (n_material, n_construction, m): mean of phi_j over each group's data
+    unit_means: np.ndarray | None = None  # (n_specimen, m): per specimen, where centred so
 
     @property
     def omega(self) -> np.ndarray:
@@ -144,11 +145,16 @@ def lengthscale_range(span: float) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def build_basis(xi, material, construction, n_material: int, n_construction: int) -> Basis:
+def build_basis(
+    xi, material, construction, n_material: int, n_construction: int, specimen=None, n_specimen=0
+) -> Basis:
     """The basis over the tip observations' xi_L, centred per (material, construction).
 
     A group without tip observations is centred on all of them (its delta is then the
-    prior's, a function no datum of its own informs).
+    prior's, a function no datum of its own informs). With ``specimen`` (each tip
+    observation's specimen index, of ``n_specimen``) the observations are centred per
+    specimen as well (``unit_means``; a specimen without tip observations keeps its
+    group's centring): for a model with a modulus per specimen, whose constants those are.
     """
     from pymc.gp.hsgp_approx import approx_hsgp_hyperparams
 
@@ -178,6 +184,12 @@ def build_basis(xi, material, construction, n_material: int, n_construction: int
             if mine.any():
                 means[i, k] = phi[mine].mean(axis=0)
     object.__setattr__(basis, "means", means)
+    if specimen is not None:
+        specimen = np.asarray(specimen)
+        units = np.full((n_specimen, int(m)), np.nan)
+        for u in np.unique(specimen):
+            units[u] = phi[specimen == u].mean(axis=0)
+        object.__setattr__(basis, "unit_means", units)
     return basis
 
 
@@ -207,14 +219,23 @@ def add_to_model(basis: Basis, coords_model):
     # delta_g(x) = phi(x) . w_g - mean_g . w_g: dense products, no per-row gather of w
     shift = (basis.means.reshape(groups, basis.m) * w).sum(axis=-1)  # (G,)
 
-    def delta(xi, material, construction):
+    def delta(xi, material, construction, specimen=None):
         g = np.asarray(material) * n_con + np.asarray(construction)
-        # each distinct (xi, group) once: a profile step's markers share their xi_L
-        pairs, inverse = np.unique(
-            np.column_stack([np.asarray(xi, dtype=np.float64), g]), axis=0, return_inverse=True
+        u = np.zeros_like(g) if specimen is None else np.asarray(specimen)
+        # each distinct (xi, group, specimen) once: a profile step's markers share xi_L
+        keys, inverse = np.unique(
+            np.column_stack([np.asarray(xi, dtype=np.float64), g, u]), axis=0, return_inverse=True
         )
-        onehot = (pairs[:, 1:2].astype(int) == np.arange(groups)).astype(np.float64)
-        at = (pt.dot(basis.phi(pairs[:, 0]), w.T) * onehot).sum(axis=-1) - pt.dot(onehot, shift)
+        gk, uk = keys[:, 1].astype(int), keys[:, 2].astype(int)
+        onehot = (gk[:, None] == np.arange(groups)).astype(np.float64)
+        phi = basis.phi(keys[:, 0])
+        if basis.unit_means is None or specimen is None:
+            at = (pt.dot(phi, w.T) * onehot).sum(axis=-1) - pt.dot(onehot, shift)
+        else:
+            # centred on the specimen's own tip data, where it has some
+            own = basis.unit_means[uk]
+            centre = np.where(np.isfinite(own), own, basis.means.reshape(groups, -1)[gk])
+            at = (pt.dot(phi - centre, w.T) * onehot).sum(axis=-1)
         return at[inverse.reshape(-1)]
 
     grid = basis.grid()

@@ -440,18 +440,24 @@ def _discrepancy(data: ModelData, settings: Settings, model):
     d = data.tip
     xi = d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3)
     sp = d["spec"]
+    # orthogonal to the constants the moduli give log y: the group's, and with a modulus
+    # per specimen each specimen's (its level is its modulus's, only its shape is delta's)
+    by_specimen = settings.specimen_modulus
     basis = build_basis(
         xi,
         data.spec_material[sp],
         data.spec_construction[sp],
         len(data.materials),
         len(data.constructions),
+        specimen=sp if by_specimen else None,
+        n_specimen=len(data.specimens),
     )
     delta = add_to_model(basis, model)
 
     def apply(y, q, length, p, r, spec):
         x = np.asarray(q * length / (p * r**3), dtype=np.float64)
-        return y * pt.exp(delta(x, data.spec_material[spec], data.spec_construction[spec]))
+        g = (data.spec_material[spec], data.spec_construction[spec])
+        return y * pt.exp(delta(x, *g, spec if by_specimen else None))
 
     return apply
 

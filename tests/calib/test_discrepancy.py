@@ -70,8 +70,9 @@ def test_on_with_zero_coefficients_is_todays_model_plus_its_priors(data):
     }
 
 
-def _delta_twin(data, point_values, m, c_box):
-    """delta at the tip observations from PyMC's own HSGP pieces, centred per group."""
+def _delta_twin(data, point_values, m, c_box, by_specimen):
+    """delta at the tip observations from PyMC's own HSGP pieces, centred per group or
+    per specimen (the constants of the moduli the model has)."""
     eta, ell, beta = point_values
     d = data.tip
     xi = d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3)
@@ -83,24 +84,30 @@ def _delta_twin(data, point_values, m, c_box):
     for i in range(len(data.materials)):
         for k in range(len(data.constructions)):
             g = (mat == i) & (con == k)
-            if g.any():
-                centred = phi[g] - phi[g].mean(axis=0)
-                out[g] = centred @ (eta[i, k] * sqrt_psd * beta[i, k])
+            units = [d["spec"] == s for s in np.unique(d["spec"][g])] if by_specimen else [g]
+            for u in units:
+                centred = phi[u] - phi[u].mean(axis=0)
+                out[u] = centred @ (eta[i, k] * sqrt_psd * beta[i, k])
     return out, xi, mat, con
 
 
-def test_tip_term_equals_a_twin_built_from_pymcs_hsgp(data):
-    model = build_model(data, Settings(discrepancy="hsgp"))
+@pytest.mark.parametrize("by_specimen", [True, False], ids=["specimen-moduli", "one-modulus"])
+def test_tip_term_equals_a_twin_built_from_pymcs_hsgp(data, by_specimen):
+    model = build_model(data, Settings(discrepancy="hsgp", specimen_modulus=by_specimen))
     point = _random_point(model, 7)
     names = (
         "discrepancy_amplitude",
         "discrepancy_lengthscale",
         "discrepancy_coef",
-        "specimen_log_modulus",
         "specimen_collapse_factor",
         "sigma",
+        "modulus",
     )
-    eta, ell, beta, log_e, f_s, sigma = _values(model, names, point)
+    eta, ell, beta, f_s, sigma, modulus = _values(model, names, point)
+    if by_specimen:
+        (log_e,) = _values(model, ("specimen_log_modulus",), point)
+    else:
+        log_e = np.log(modulus[data.spec_material])
     m = model.coords["discrepancy_basis"].__len__()
     d = data.tip
     xi = d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3)
@@ -109,10 +116,12 @@ def test_tip_term_equals_a_twin_built_from_pymcs_hsgp(data):
         [xi.min(), xi.max()], [lo, hi], "expquad"
     )
     assert m == m_ref
-    delta, xi, mat, con = _delta_twin(data, (eta, ell, beta), m, c_ref)
-    # the discrepancy is orthogonal to constants over each group's data (the modulus's)
-    for i, k in set(zip(mat, con, strict=True)):
-        g = (mat == i) & (con == k)
+    delta, xi, mat, con = _delta_twin(data, (eta, ell, beta), m, c_ref, by_specimen)
+    # the discrepancy is orthogonal to the moduli's constants: over each specimen's data
+    # (or each group's, with one modulus per material)
+    units = d["spec"] if by_specimen else mat * 2 + con
+    for u in np.unique(units):
+        g = units == u
         assert abs(delta[g].mean()) < 1e-12 * max(1.0, np.abs(delta[g]).max())
     assert np.abs(delta).max() > 1e-3  # a random point has a visible discrepancy
     scale = 1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH)
