@@ -43,7 +43,23 @@ lengthscale prior's 1 % and 99 % quantiles.
 *Identifiability.* The modulus shifts log y by a constant, so each basis function is
 centred over its group's tip observations (mean_g phi_j above): delta_g has mean
 exactly zero over the group's data, and no constant is left for it to take from the
-modulus. Everything else the modulus cannot explain stays available to it.
+modulus. Everything else the modulus cannot explain stays available to it. With a
+modulus per specimen (``Settings.specimen_modulus``, the default) each specimen's
+modulus is such a constant, so an observation is centred over its own specimen's
+tip data instead (mean_s phi_j; a specimen without tip data keeps its group's
+centring): delta then describes how the deflection departs from the law along a
+sweep, and the specimens' levels stay their moduli's. Centred per group only, delta
+took up the tube-to-tube scatter between sweeps of different xi ranges (bundled
+data: amplitudes 0.15-0.26 without specimen moduli, against 0.03-0.08 centred per
+specimen, for data that have no discrepancy). The posterior's grid function is
+centred per group either way.
+
+*Sampling.* On data the law describes (the bundled data) the amplitudes go to
+about 0 and NUTS meets the product eta beta: 2 chains x 300 draws gave 63
+divergences, 159 leapfrog steps per draw (15 without the term), R-hat 1.04. On data
+with a discrepancy of the size planted in the tests (one modulus per material) it
+samples well (1-14 divergences in 800 draws). Check the diagnostics of a run with
+the term.
 
 *Priors.* The amplitude is a penalised-complexity prior (Simpson et al. 2017, Stat.
 Sci. 32, 1): eta_g ~ Exponential(lambda) with P(eta_g > 0.2) = 0.05, shrinking
