@@ -55,11 +55,13 @@ specimen, for data that have no discrepancy). The posterior's grid function is
 centred per group either way.
 
 *Sampling.* On data the law describes (the bundled data) the amplitudes go to
-about 0 and NUTS meets the product eta beta: 2 chains x 300 draws gave 63
-divergences, 159 leapfrog steps per draw (15 without the term), R-hat 1.04. On data
-with a discrepancy of the size planted in the tests (one modulus per material) it
-samples well (1-14 divergences in 800 draws). Check the diagnostics of a run with
-the term.
+about 0 and NUTS meets the product eta beta: 2 chains x (500 + 500) gave 69
+divergences in 1000 draws and 135 leapfrog steps per draw (15 without the term; R-hat
+1.011, bulk ESS 159), and 5.3 times the wall time; a centred beta ~ N(0, eta sqrt S)
+did not mix at all (R-hat 3.4). Each gradient costs 1.4 times the model's without
+the term. On data with a discrepancy of the size planted in the tests (one modulus
+per material) it samples well (1-14 divergences in 800 draws, 1.3 times the wall
+time). Check the diagnostics of a run with the term.
 
 *Priors.* The amplitude is a penalised-complexity prior (Simpson et al. 2017, Stat.
 Sci. 32, 1): eta_g ~ Exponential(lambda) with P(eta_g > 0.2) = 0.05, shrinking
