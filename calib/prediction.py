@@ -23,7 +23,7 @@ from scipy.special import ndtr
 
 from ..forward import deflection_factor, tip_deflection
 from ..forward._validate import as_float
-from .draws import STATS, posterior_parameters
+from .draws import STATS, discrepancy_factor, posterior_parameters
 from .fit import run_settings
 from .kernels import map_tasks, summarise
 from .ranges import (
@@ -67,7 +67,8 @@ def evaluate(params: dict, load, length, pressure, radius, thickness):
     Notes
     -----
     y = Q L^3 / (3 pi E t R^3) h(Q L / (p s R^3)) with s = smoothmax(1, collapse_factor)
-    (:func:`evertcal.forward.tip_deflection` at pressure p s). Under the load law
+    (:func:`evertcal.forward.tip_deflection` at pressure p s), times the group's
+    exp(delta(xi_L)) of each draw where the run has a discrepancy term. Under the load law
     P = Phi((log(Q L / (pi p R^3)) - log f) / collapse_scatter); under the displacement
     law P = Phi((log y - log d) / collapse_spread), which is 1 where y is infinite:
     a new tube's threshold and modulus both vary (see :mod:`evertcal.calib.draws`).
@@ -120,6 +121,9 @@ def evaluate(params: dict, load, length, pressure, radius, thickness):
         if tiny.any():
             cols = y[:, tiny]
             y[:, tiny] = np.where(np.isnan(cols), np.inf, cols)
+    factor = discrepancy_factor(params, xi)  # the group's exp(delta(xi_L)), shared by new tubes
+    if factor is not None:
+        y *= factor
     if law == "none":  # no collapse observations in the run: no collapse probability
         prob.fill(np.nan)
         return prob.reshape((n, *shape)), y.reshape((n, *shape))

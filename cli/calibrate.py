@@ -14,6 +14,7 @@ from ..jsonout import dumps
 from .args import (
     COLLAPSE_LAWS,
     CURVATURE_LAWS,
+    DISCREPANCIES,
     SAMPLERS,
     Choices,
     add_choice,
@@ -47,6 +48,15 @@ def register(sub) -> None:
         help="deflection of tubes that hold beyond the small-rotation hinge (f_s > 1, the "
         "straight tubes): xi / smoothmax(1, f_s) (scaled), the plain law (hinge), or "
         "large rotation for every tip deflection (elastica)",
+    )
+    add_choice(
+        p,
+        "--discrepancy",
+        choices=DISCREPANCIES,
+        metavar="KIND",
+        default="none",
+        help="model-discrepancy term on the log deflection: none, or hsgp (a smooth "
+        "function of xi_L per material and construction; see evertcal.calib.discrepancy)",
     )
     p.add_argument(
         "--out",
@@ -192,6 +202,7 @@ def _calibrate(args, out: Path) -> int:
         law=args.law,
         self_weight=args.self_weight,
         straight_near_hinge=args.straight_near_hinge,
+        discrepancy=args.discrepancy,
     )
     print(
         f"calibrating {ds.sizes['obs']} rows of {args.data} "
