@@ -93,3 +93,25 @@ def test_the_check_sees_a_forbidden_import(tmp_path):
     bad = tmp_path / "x.py"
     bad.write_text("from ..calib import fit\nimport evertcal.reports.html\n")
     assert _targets(bad, "datasets") == {"calib", "reports"}
+
+
+# Modules whose physics must stay apart from the model's: they import no evertcal module
+# but each other (the misspecified worlds; a test in tests/datasets also loads them with
+# the forward and calibration layers made unimportable).
+STANDALONE = {"world_beam", "worlds"}
+
+
+@pytest.mark.parametrize("name", sorted(STANDALONE))
+def test_the_worlds_import_no_evertcal_layer(name):
+    path = ROOT / "datasets" / f"{name}.py"
+    got = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.level:
+            # from . import x / from .x import y: only the sibling modules of STANDALONE
+            names = [node.module] if node.module else [a.name for a in node.names]
+            got |= {"." * node.level + n for n in names}
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("evertcal"):
+            got.add(node.module)
+        elif isinstance(node, ast.Import):
+            got |= {a.name for a in node.names if a.name.startswith("evertcal")}
+    assert got <= {f".{m}" for m in STANDALONE}, f"{path.name} imports {sorted(got)}"
