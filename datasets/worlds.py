@@ -343,15 +343,18 @@ def _sweep(tube: _Tube, steps, name: str, scene: str, noise: bool, record_weight
     return rows, [*y[:held].tolist(), np.nan]
 
 
-def generate(world: World | None = None, seed: int = 0, *, stream: int = 0, noise: bool = True):
+def generate(
+    world: World | None = None, seed: int | tuple = 0, *, stream: int = 0, noise: bool = True
+):
     """Simulate the design's sweeps in ``world``; return the table and its truth.
 
     Parameters
     ----------
     world : World, optional
         Default ``World()``: the model's own family.
-    seed : int
-        Seed of :func:`numpy.random.default_rng` (module docstring, "Randomness").
+    seed : int or tuple of int
+        Seed of :func:`numpy.random.default_rng` (module docstring, "Randomness"); a
+        tuple such as (seed, replication) keys a study's replications.
     stream : int
         0 for a training set; another value draws other tubes of the same world
         (held-out specimens), named with ``-h<stream>``.
@@ -373,13 +376,16 @@ def generate(world: World | None = None, seed: int = 0, *, stream: int = 0, nois
     world = world or World()
     if isinstance(stream, bool) or not isinstance(stream, int) or stream < 0:
         raise ValueError(f"stream must be an integer >= 0, got {stream!r}")
+    key = [int(v) for v in np.atleast_1d(seed)]
+    if any(v < 0 for v in key):
+        raise ValueError(f"seed must be a non-negative integer or a tuple of them, got {seed!r}")
     rows, true, specimens = [], [], {}
     suffix = f"-h{stream}" if stream else ""
     for i_plan, (scene, label, steps) in enumerate(_plans(world.design)):
         for i_mat, material in enumerate(MATERIALS):
             for i_con, construction in enumerate(CONSTRUCTIONS):
                 for k in range(world.n_specimens):
-                    rng = np.random.default_rng([seed, i_plan, i_mat, i_con, k, stream])
+                    rng = np.random.default_rng([*key, i_plan, i_mat, i_con, k, stream])
                     tube = _Tube(world, material, construction, rng)
                     name = f"{material}-{construction}-{label}-{k + 1}{suffix}"
                     r, y = _sweep(tube, steps, name, scene, noise, world.record_weight)
@@ -389,7 +395,7 @@ def generate(world: World | None = None, seed: int = 0, *, stream: int = 0, nois
     frame = pd.DataFrame(rows)
     truth = {
         "world": world.to_dict(),
-        "seed": seed,
+        "seed": key if len(key) > 1 else key[0],
         "stream": stream,
         "modulus": dict(MODULUS),
         "reference_pressure": REFERENCE_PRESSURE,

@@ -469,3 +469,12 @@ def test_a_world_refuses_what_it_does_not_know(kw, match):
 def test_generate_refuses_a_negative_stream():
     with pytest.raises(ValueError, match="stream must be an integer >= 0"):
         worlds.generate(worlds.World(), stream=-1)
+
+
+def test_a_tuple_seed_keys_replications_and_a_negative_one_is_refused():
+    a, ta = worlds.generate(worlds.World(n_specimens=1), seed=(3, 0))
+    b, _ = worlds.generate(worlds.World(n_specimens=1), seed=(3, 1))
+    assert ta["seed"] == [3, 0]
+    assert not np.allclose(a["tip_deflection_m"].iloc[:3], b["tip_deflection_m"].iloc[:3])
+    with pytest.raises(ValueError, match="seed must be a non-negative integer"):
+        worlds.generate(worlds.World(), seed=(3, -1))
