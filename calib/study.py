@@ -388,9 +388,10 @@ def summarize(results: list[dict], cases=CASES, config: Config | None = None) ->
 
     ``bias`` is the mean relative bias with its standard error over replications,
     ``coverage`` the fraction of 90 % modulus intervals holding the truth (with its
-    Clopper-Pearson 95 % interval ``coverage_ci``), ``predictive_coverage`` the mean over replications of the held-out
-    coverage, ``misfit_rate`` the fraction of replications in which a group of the
-    material was flagged; ``n`` replications, ``divergences`` in all.
+    Clopper-Pearson 95 % interval ``coverage_ci``), ``predictive_coverage`` the mean
+    over replications of the held-out coverage, ``misfit_rate`` the fraction of
+    replications in which a group of the material was flagged; ``n`` replications,
+    ``divergences`` in all.
     """
     rows = []
     for case in cases:
