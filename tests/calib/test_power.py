@@ -1,0 +1,116 @@
+"""The power study of the collapse-law comparison: verdicts, resume and the summary.
+
+The replications are faked where the bookkeeping is tested; one real replication
+(two short fits) is slow.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from evertcal.calib import power
+
+
+@pytest.mark.parametrize(
+    ("better", "decisive", "want"),
+    [
+        ("load", True, "right"),
+        ("displacement", True, "wrong"),
+        ("load", False, "undecided"),
+        (None, True, "undecided"),
+    ],
+)
+def test_a_verdict_is_right_wrong_or_undecided(better, decisive, want):
+    assert power.verdict("load", better, decisive) == want
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"reps": 0}, "reps must be an integer >= 1"),
+        ({"design": "tall"}, "design must be one of"),
+        ({"tune": -2}, "tune must be an integer >= 0"),
+    ],
+)
+def test_a_power_config_refuses_bad_values(kw, match):
+    with pytest.raises(ValueError, match=match):
+        power.PowerConfig(**kw)
+
+
+def _fake(law, rep, config, verdict, leaning, reliable=True, group="right"):
+    return {
+        "law": law,
+        "rep": rep,
+        "config": config.fit_key(),
+        "best": leaning,
+        "elpd_diff": 3.0,
+        "se": 1.0,
+        "leaning": leaning,
+        "verdict": verdict,
+        "groups": {"LDPE/everted": {"diff": 1.0, "se": 1.0, "leaning": leaning, "verdict": group}},
+        "loo_reliable": reliable,
+        "pareto_k_max": {"load": 0.5, "displacement": 0.5},
+        "divergences": {"load": 0, "displacement": 0},
+        "n_rows": 10,
+        "wall_s": 1.0,
+    }
+
+
+def test_the_summary_gives_the_fraction_of_each_verdict_per_true_law():
+    config = power.PowerConfig(reps=4)
+    results = [
+        _fake("load", 0, config, "right", "load"),
+        _fake("load", 1, config, "undecided", "load", reliable=False, group="undecided"),
+        _fake("load", 2, config, "undecided", "displacement", group="undecided"),
+        _fake("load", 3, config, "wrong", "displacement", group="wrong"),
+        _fake("displacement", 0, config, "right", "displacement"),
+    ]
+    rows = {r["law"]: r for r in power.summarize(results, config)["rows"]}
+    load = rows["load"]
+    assert (load["n"], load["right"], load["wrong"], load["undecided"]) == (4, 0.25, 0.25, 0.5)
+    assert load["leaning_right"] == 0.5 and load["loo_unreliable"] == 0.25
+    assert load["groups"]["LDPE/everted"] == {
+        "n": 4,
+        "right": 0.25,
+        "wrong": 0.25,
+        "undecided": 0.5,
+    }
+    assert rows["displacement"]["right"] == 1.0 and rows["displacement"]["n"] == 1
+
+
+def test_a_power_study_resumes_and_keeps_failures_out(tmp_path, monkeypatch):
+    calls, broken = [], {("displacement", 1)}
+
+    def fake(law, rep, config):
+        calls.append((law, rep))
+        if (law, rep) in broken:
+            return {"law": law, "rep": rep, "error": "ValueError: boom"}
+        return _fake(law, rep, config, "right", law)
+
+    monkeypatch.setattr(power, "replicate", fake)
+    config = power.PowerConfig(reps=2, design="long")
+    lines = []
+    first = power.run(config, out=tmp_path, progress=lines.append)
+    assert first["ran"] == 3 and first["failed"][0]["rep"] == 1
+    assert (tmp_path / "long" / "load" / "rep-0001.json").exists()
+    assert not (tmp_path / "long" / "displacement" / "rep-0001.json").exists()
+    saved = json.loads((tmp_path / "long" / "load" / "rep-0000.json").read_text())
+    assert saved["config"]["design"] == "long"
+    calls.clear()
+    broken.clear()
+    second = power.run(config, out=tmp_path)
+    assert calls == [("displacement", 1)] and second["n_results"] == 4
+    with pytest.raises(ValueError, match="is from another study"):
+        power.run(power.PowerConfig(reps=2, design="long", draws=9), out=tmp_path)
+
+
+@pytest.mark.slow
+def test_one_power_replication_fits_both_laws_and_compares_them():
+    config = power.PowerConfig(reps=1, draws=150, tune=250, n_specimens=1)
+    res = power.replicate("displacement", 0, config)
+    assert "error" not in res, res.get("traceback")
+    assert res["verdict"] in power.VERDICTS and res["best"] in ("load", "displacement")
+    assert set(res["groups"]) == {"LDPE/everted", "nylon/everted"}
+    assert res["se"] > 0 and res["elpd_diff"] >= 0
