@@ -12,7 +12,10 @@ from .html import Figures, table
 from .report_common import SCENE_TITLES, esc
 from .validation import scenes_of, strs
 
-__all__ = ["diagnostics_section"]
+__all__ = ["STUDY_SECTION", "diagnostics_section"]
+
+STUDY_SECTION = "When the world is not the model"
+"""The README section with the misspecification study's table (the adequacy note cites it)."""
 
 
 def _ppc_groups(tree, ds, scene: str):
@@ -184,5 +187,8 @@ def _adequacy_table(runs: dict) -> str:
         "deflections per material and construction (calib/adequacy.py): the residuals' "
         "correlation with xi_L (two-sided), their largest size in predictive sds and their mean "
         f"square. A group is flagged below p = {adequacy.FLAG_P}: its numbers rest on a law that "
-        f"does not describe those tubes. {flagged} flagged.</p>"
+        f"does not describe those tubes. {flagged} flagged. How often it fires on data from "
+        "worlds outside the model, and what each such world does to the moduli and their "
+        f"intervals, is in the README's section &ldquo;{STUDY_SECTION}&rdquo; "
+        "(evertcal study misspecification).</p>"
     )

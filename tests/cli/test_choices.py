@@ -63,6 +63,7 @@ def test_every_command_is_in_the_one_list():
         "report",
         "sbc",
         "sweep",
+        "study",
     }
     # each module of the list registers its own commands, and no module is left out
     import pkgutil
