@@ -51,7 +51,14 @@ from ..datasets.worlds import MATERIALS, MECHANISMS, World, generate
 from ..forward import tip_deflection
 from ..jsonout import dumps
 from . import adequacy
-from .draws import draw_index, flatten, new_tube, posterior, posterior_parameters
+from .draws import (
+    discrepancy_factor,
+    draw_index,
+    flatten,
+    new_tube,
+    posterior,
+    posterior_parameters,
+)
 from .model import XI_CAP, Settings
 
 __all__ = [
@@ -96,6 +103,21 @@ CASES = (
     *(Case(m, (m,)) for m in MECHANISMS),
     # the model's own option for the printed curvature law
     Case("eq8_curvature", ("eq8_curvature",), "law=seed-eq8", {"law": "seed-eq8"}),
+    # self-weight in the model, from the weight per length the world records
+    Case(
+        "self_weight",
+        ("self_weight",),
+        "self_weight=data",
+        {"self_weight": "data"},
+        {"record_weight": True},
+    ),
+    # the transducers' stated accuracy as a latent gauge offset per sweep
+    Case(
+        "gauge_error",
+        ("gauge_error",),
+        "pressure_accuracy=0.345kPa",
+        {"pressure_accuracy": 345.0},
+    ),
     Case("all", MECHANISMS),
 )
 """Every (world, settings) pair of the study; extend it as the model gains options."""
@@ -185,11 +207,17 @@ def _predictive_coverage(run, held_frame, rng) -> dict:
         )
         tube = new_tube(params, rng.standard_normal((3, n, 1)))
         xi = q * length / (p * r**3)
+        w = params["weight_per_length"]  # 0 unless the run was fitted with self-weight
         holds = np.ones((n, q.shape[1]), dtype=bool)
-        if tube["collapse_factor"] is not None:
-            holds = xi < tube["collapse_factor"] * np.pi
+        if tube["collapse_factor"] is not None:  # the root moment Q L + w L^2 / 2 (eq. 7)
+            holds = xi + 0.5 * w * length**2 / (p * r**3) < tube["collapse_factor"] * np.pi
         p_eff = np.maximum(p * tube["wrinkle_scale"], q * length / (r**3 * XI_CAP))
-        mean = tip_deflection(q, length, p_eff, r, t, tube["modulus"], law=params["law"])
+        mean = tip_deflection(
+            q, length, p_eff, r, t, tube["modulus"], law=params["law"], weight_per_length=w
+        )
+        factor = discrepancy_factor(params, xi[0])  # the group's exp(delta(xi_L)), or None
+        if factor is not None:
+            mean = mean * factor
         rep = mean + sigma[:, None] * rng.standard_normal(mean.shape)
         hits = []
         for j in range(q.shape[1]):

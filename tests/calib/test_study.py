@@ -25,10 +25,20 @@ def test_every_mechanism_has_a_case_and_the_keys_are_distinct():
     keys = [c.key for c in study.CASES]
     assert len(set(keys)) == len(keys)
     assert {c.name for c in study.CASES} >= {"none", "all", *MECHANISMS}
-    # the one physics option the model has today is paired with its mechanism
-    eq8 = [c for c in study.CASES if c.settings]
-    assert [(c.mechanisms, c.settings) for c in eq8] == [(("eq8_curvature",), {"law": "seed-eq8"})]
-    assert eq8[0].key == "eq8_curvature+law=seed-eq8"
+    # each physics option of the model is paired with the mechanism it answers
+    paired = {c.key: (c.mechanisms, c.settings) for c in study.CASES if c.settings}
+    assert paired == {
+        "eq8_curvature+law=seed-eq8": (("eq8_curvature",), {"law": "seed-eq8"}),
+        "self_weight+self_weight=data": (("self_weight",), {"self_weight": "data"}),
+        "gauge_error+pressure_accuracy=0.345kPa": (
+            ("gauge_error",),
+            {"pressure_accuracy": 345.0},
+        ),
+    }
+    for case in study.CASES:  # every pair builds valid Settings
+        study.Settings(**case.settings)
+    weighted = next(c for c in study.CASES if c.settings.get("self_weight") == "data")
+    assert weighted.world == {"record_weight": True}  # the model needs w from the data
 
 
 @pytest.mark.parametrize(
