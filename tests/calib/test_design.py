@@ -1,0 +1,289 @@
+"""Experiment design: candidates, the outcome likelihood, the utilities against closed forms.
+
+Nothing here samples: runs are made by hand (:mod:`evertcal.testing`).
+"""
+
+import numpy as np
+import pytest
+import xarray as xr
+from scipy import integrate, special, stats
+
+from evertcal.calib import design_core as dc
+from evertcal.calib.design import design, evaluate
+from evertcal.calib.design_candidates import (
+    REACH,
+    default_candidates_path,
+    load_candidates,
+    parse_candidates,
+)
+from evertcal.datasets import default_truth
+from evertcal.forward import collapse_load, load_from_tip_deflection
+from evertcal.testing import hand_run, known_run
+
+BEAM = {"radius": "12.7 mm", "thickness": "0.0508 mm"}
+
+
+def block(**kw):
+    spec = {
+        "material": "LDPE",
+        "construction": "everted",
+        "scene": "load_sweep",
+        "length": "0.357 m",
+        "pressure": "10.34 kPa",
+        "step": "1 g",
+        **BEAM,
+    }
+    spec.update(kw)
+    return {"candidates": [{k: v for k, v in spec.items() if v is not None}]}
+
+
+def with_sigma(run, sigma=2e-3):
+    """A hand-made run with a tip-noise draw per material x construction."""
+    post = run["posterior"].to_dataset()
+    shape = (post.sizes["chain"], post.sizes["draw"], post.sizes["material"], 2)
+    if "construction" not in post.dims:  # the displacement layout has no such axis
+        post = post.assign_coords(construction=["everted", "straight"])
+    post["sigma"] = (("chain", "draw", "material", "construction"), np.full(shape, sigma))
+    run["posterior"] = xr.DataTree(post)
+    return run
+
+
+def pair(draws=150):
+    runs = [
+        with_sigma(hand_run(law, draws=draws, chains=1, seed=3)) for law in ("load", "displacement")
+    ]
+    runs[1].attrs["data_sha256"] = runs[0].attrs["data_sha256"]  # the same (made-up) data
+    return runs
+
+
+# --------------------------------------------------------------------------- candidates
+
+
+def test_load_sweep_steps_reach_past_the_collapse_at_the_given_step():
+    (c,) = parse_candidates(block(start="4 g"))
+    s = c.steps()
+    g = 9.80665e-3
+    np.testing.assert_allclose(np.diff(s["load"]), g, rtol=1e-12)  # 1 g steps
+    assert s["load"][0] == pytest.approx(4 * g, rel=1e-12)
+    mf = c.moment_fraction()  # Q L / (pi p R^3), seed eq. 7
+    assert mf[-1] >= REACH > mf[-2]
+    np.testing.assert_allclose(s["length"], 0.357)
+
+
+def test_pressure_sweep_falls_and_blocks_make_an_outer_product():
+    spec = block(
+        scene="pressure_sweep",
+        pressure=None,
+        load="15.8 g",
+        length=["0.3 m", "0.4 m"],
+        start="27.58 kPa",
+        step="0.25 psi",
+    )
+    spec["candidates"][0]["material"] = ["LDPE", "nylon"]
+    cands = parse_candidates(spec)
+    assert len(cands) == 4
+    p = cands[0].steps()["pressure"]
+    assert p[0] == pytest.approx(27.58e3) and np.all(np.diff(p) < 0)
+    assert cands[0].moment_fraction()[-1] >= REACH
+
+
+def test_bundled_candidates_are_at_the_seeds_tube_size():
+    cands = load_candidates(default_candidates_path())
+    assert len(cands) > 10
+    assert {c.fixed["radius"] for c in cands} == {0.0127}
+
+
+@pytest.mark.parametrize(
+    ("spec", "match"),
+    [
+        (block(scene="bend"), "scene must be one of"),
+        (block(load="5 g"), "sweeps the load"),
+        (block(step=None), "missing key 'step'"),
+        (block(colour="red"), "unknown key 'colour'"),
+        (block(step="1 m"), "step"),
+        (block(pressure="-3 kPa"), "pressure must be > 0"),
+        (block(scene="pressure_sweep", pressure=None, load="1 g", step="1 kPa"), "needs 'start'"),
+        ({"candidates": []}, "non-empty list"),
+        ({"grid": 1}, "'candidates' list"),
+    ],
+)
+def test_bad_candidates_raise(spec, match):
+    with pytest.raises(ValueError, match=match):
+        parse_candidates(spec)
+
+
+# --------------------------------------------------------------------------- the issue's figures
+
+
+def test_the_laws_part_at_high_pressure_under_the_bundled_truth():
+    """Issue 13: 0.81 Q_max for both laws at the seed's set-up, 0.40 vs 0.81 at 27.6 kPa."""
+    truth = default_truth()
+    E = truth["modulus"]["LDPE"]
+    d = truth["collapse"]["LDPE"]["everted"]["displacement_threshold"]["mean"]
+    f = truth["collapse"]["LDPE"]["everted"]["implied_collapse_factor"]["load_sweep"]
+    R, t, L = 0.0127, 50.8e-6, 0.357
+
+    def displacement_law(p):  # the load at which the tip deflection reaches the threshold
+        return float(load_from_tip_deflection(d, L, p, R, t, E) / collapse_load(L, p, R))
+
+    assert displacement_law(10.34e3) == pytest.approx(0.81, abs=0.01)
+    assert displacement_law(27.58e3) == pytest.approx(0.40, abs=0.01)
+    assert f == pytest.approx(0.81, abs=0.02)  # the load law's factor, pressure-independent
+
+
+# --------------------------------------------------------------------------- simulate / score
+
+
+def test_simulated_load_law_tube_collapses_at_its_factor():
+    run = known_run(collapse_factor=0.87, n=40)
+    (c,) = parse_candidates(block())
+    p = dc.group_draws(run, "LDPE", "everted")
+    out = dc.simulate(p, c, np.random.default_rng(0))
+    mf = c.moment_fraction()
+    expected = int(np.argmax(mf >= 0.87))  # no scatter: the first step at f pi p R^3
+    assert np.all(out["k"] == expected)
+    assert np.all(out["held"].sum(1) == expected)
+
+
+def _log_integrand(z, p, j, a, mf, y, h, k):
+    """Log of the outcome's density at tube modulus E_j exp(tau_j z), times phi(z)."""
+    E = p["modulus"][j] * np.exp(p["modulus_scatter"][j] * z)
+    lp = stats.norm.logpdf(y[h], a[j, h] / E, p["sigma"][j]).sum() + stats.norm.logpdf(z)
+    if p["collapse_law"] == "load":
+        ends = [mf[k - 1] if k else 0.0, mf[k]]
+        med, sd = p["collapse_factor"][j], p["collapse_scatter"][j]
+    else:
+        ends = [a[j, k - 1] / E if k else 0.0, a[j, k] / E]
+        med, sd = p["displacement_threshold"][j], p["threshold_spread"][j]
+    with np.errstate(divide="ignore"):
+        zz = (np.log(ends) - np.log(med)) / sd
+    return lp + np.log(special.ndtr(zz[1]) - special.ndtr(zz[0]))
+
+
+def test_outcome_loglik_equals_quadrature_over_the_tube_modulus():
+    """Gauss-Hermite in log E_new against scipy's adaptive quadrature over z_E."""
+    runs = pair(40)
+    (c,) = parse_candidates(block(pressure="20 kPa"))
+    mf = c.moment_fraction()
+    for run in runs:
+        p = dc.group_draws(run, "LDPE", "everted")
+        out = dc.simulate(p, c, np.random.default_rng(2))
+        ll = dc.outcome_loglik(p, c, out, nodes=12)
+        a = dc._unit(c.steps(), p["wrinkle_scale"], p["law"])
+        for s, j in ((0, 1), (3, 7), (5, 5)):
+            args = (p, j, a, mf, out["y"][s], out["held"][s], out["k"][s])
+            grid = np.linspace(-8, 8, 801)
+            vals = np.array([_log_integrand(z, *args) for z in grid])
+            top, z0 = vals.max(), grid[vals.argmax()]
+            val, _ = integrate.quad(
+                lambda z, args=args, top=top: np.exp(_log_integrand(z, *args) - top),
+                -8,
+                8,
+                points=[z0],
+                limit=200,
+                epsabs=0,
+                epsrel=1e-10,
+            )
+            assert ll[s, j] == pytest.approx(top + np.log(val), abs=1e-3)
+
+
+# --------------------------------------------------------------------------- closed forms
+
+
+def test_expected_log_bayes_factor_of_two_gaussian_models():
+    """theta ~ N(mu_r, 1), y ~ N(theta, 1): predictive N(mu_r, 2); E_A[log BF] = KL (closed)."""
+    rng = np.random.default_rng(0)
+    mu, n_out, n_in, V = (0.0, 3.0), 2000, 2000, 2.0
+    theta_out = [m + rng.standard_normal(n_out) for m in mu]
+    theta_in = [m + rng.standard_normal(n_in) for m in mu]
+    ys = [t + rng.standard_normal(n_out) for t in theta_out]
+    ll = {
+        (a, b): stats.norm.logpdf(ys[a][:, None], theta_in[b][None, :], 1.0)
+        for a in (0, 1)
+        for b in (0, 1)
+    }
+    r = dc.discrimination(ll, (0.5, 0.5))
+    kl = (mu[0] - mu[1]) ** 2 / (2 * V)  # KL(N(mu_A, V) || N(mu_B, V)), both directions
+    assert abs(r["utility"] - kl) < 4 * r["mc_error"]
+    # log BF under A is Normal(kl, |mu_A - mu_B| / sqrt(V)): decisive when >= log 19
+    p_dec = stats.norm.sf(np.log(19.0), loc=kl, scale=abs(mu[0] - mu[1]) / np.sqrt(V))
+    assert abs(r["p_decisive"] - p_dec) < 4 * r["p_decisive_error"] + 0.01
+
+
+def test_information_gain_of_a_linear_gaussian_update():
+    """x ~ N(0, 1), y ~ N(x, 1): E_y KL(post || prior) = log(1 + v0 / s^2) / 2 (closed form)."""
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal(4000)
+    y = rng.standard_normal(600) + rng.standard_normal(600)
+    ll = stats.norm.logpdf(y[:, None], x[None, :], 1.0)
+    r = dc.information_gain(ll, x)
+    assert abs(r["utility"] - 0.5 * np.log(2.0)) < 4 * r["mc_error"] + 0.01
+    assert np.median(r["khat"]) < 0.5  # most outcomes: a reliable update
+
+
+def test_weighted_quantiles_follow_the_weights():
+    x = np.linspace(0.0, 1.0, 1001)
+    flat = np.full(x.size, -np.log(x.size))
+    np.testing.assert_allclose(dc.weighted_quantiles(x, flat), [0.05, 0.95], atol=1e-3)
+    half = np.where(x <= 0.5, 0.0, -np.inf)  # all weight on the lower half
+    np.testing.assert_allclose(dc.weighted_quantiles(x, half), [0.025, 0.475], atol=2e-3)
+
+
+# --------------------------------------------------------------------------- design()
+
+
+def test_the_laws_are_told_apart_at_high_pressure_not_at_the_seeds():
+    runs = pair()
+    cands = parse_candidates(block(pressure=["10.34 kPa", "27.58 kPa"]))
+    r = design(runs, cands, goal="discriminate", n_sim=40, max_draws=150)
+    best = r["candidates"][0]
+    assert best["pressure"] == pytest.approx(27.58e3)
+    assert best["utility"] > r["candidates"][1]["utility"] + 3 * best["mc_error"]
+    disp = best["collapse"]["displacement"]["moment_fraction"]
+    assert disp < best["collapse"]["load"]["moment_fraction"] - 0.2  # the laws part
+    assert [b["index"] for b in design(runs, cands, tubes=2, n_sim=20, max_draws=60)["batch"]]
+
+
+def test_allowable_and_modulus_goals_give_bounded_utilities():
+    run = pair(120)[1]
+    cands = parse_candidates(block(pressure=["10.34 kPa", "20 kPa"]))
+    target = {"length": 0.357, "pressure": 10.34e3, "radius": 0.0127, "thickness": 50.8e-6}
+    r = design([run], cands, goal="allowable", target=target, n_sim=30, max_draws=120)
+    assert all(row["utility"] < 1.0 for row in r["candidates"])
+    m = design([run], cands, goal="modulus", n_sim=30, max_draws=120)
+    assert all(row["utility"] >= 0.0 for row in m["candidates"])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"goal": "win"}, "goal must be one of"),
+        ({"tubes": 0}, "tubes must be an integer"),
+        ({"tubes": 5}, "exceeds the number of candidates"),
+        ({"probs": (0.7, 0.7)}, "probs must be two probabilities"),
+        ({"n_sim": 1000}, "n_sim must leave"),
+        ({"goal": "allowable", "target": {"solve_for": "load"}}, "needs"),
+        ({"goal": "allowable", "target": {"colour": 1}}, "unknown key 'colour'"),
+    ],
+)
+def test_bad_design_arguments_raise(kwargs, match):
+    cands = parse_candidates(block())
+    with pytest.raises(ValueError, match=match):
+        design(pair(30), cands, **{"n_sim": 10, "max_draws": 30, **kwargs})
+
+
+def test_discriminate_needs_two_runs_of_different_laws():
+    runs = pair(30)
+    cands = parse_candidates(block())
+    with pytest.raises(ValueError, match="needs two runs"):
+        evaluate(runs[:1], cands, n_sim=10)
+    with pytest.raises(ValueError, match="different collapse laws"):
+        evaluate([runs[0], runs[0]], cands, n_sim=10)
+
+
+def test_psis_weights_are_proportional_to_the_likelihood():
+    """Self-normalised importance sampling: prior N(0, 1), y = 1 ~ N(x, 1): mean 1/2."""
+    x = np.random.default_rng(4).standard_normal(8000)
+    lw, k = dc.psis(stats.norm.logpdf(1.0, x, 1.0)[None, :])
+    assert np.exp(lw[0]) @ x == pytest.approx(0.5, abs=0.03)  # posterior N(1/2, 1/2)
+    assert k[0] < 0.5
