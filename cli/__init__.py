@@ -15,12 +15,12 @@ import argparse
 import sys
 
 from .. import __version__
-from . import bench, calibrate, contact, demo, forward, predict, report, sbc, sweep
+from . import bench, calibrate, contact, demo, design, forward, predict, report, sbc, sweep
 
 __all__ = ["COMMANDS", "build_parser", "main"]
 
 #: The subcommand modules, in the order ``evertcal --help`` lists them.
-COMMANDS = (forward, bench, calibrate, demo, predict, contact, report, sbc, sweep)
+COMMANDS = (forward, bench, calibrate, demo, predict, contact, report, sbc, sweep, design)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -38,6 +38,7 @@ from ..calib.draws import has_collapse
 from .forward_report import forward_section, plot_error_curve, plot_error_vs_time
 from .html import Figures, page, table
 from .report_common import SCENE_TITLES, SECTION_TITLES, SWEPT, esc
+from .sections_design import design_section
 from .sections_diagnostics import diagnostics_section
 from .sections_parameters import comparison_section, parameters_section
 from .sections_probability import probability_section
@@ -144,6 +145,7 @@ def write_report(
     embed: bool = False,
     provenance: dict | None = None,
     progress=None,
+    designs: dict | None = None,
 ) -> Path:
     """Write ``out/index.html`` with its figures beside it (or embedded) and return its path.
 
@@ -176,6 +178,9 @@ def write_report(
         Extra provenance rows (for example the command line).
     progress : callable, optional
         Called with a short message before each section.
+    designs : dict, optional
+        Results of :func:`evertcal.calib.design.design` by goal; when given, the section
+        on what to measure next shows their best candidates and utility maps.
     """
     from ..calib import fit
 
@@ -237,6 +242,9 @@ def write_report(
     sections.append((SECTION_TITLES["validation"], validation_section(ds) + _maxima_table()))
     if forward_results:
         sections.append((SECTION_TITLES["numerics"], _numerics_section(forward_results, out, figs)))
+    if designs:
+        say("section: what to measure next")
+        sections.append((SECTION_TITLES["design"], design_section(designs, out, figs)))
     sections.append((SECTION_TITLES["provenance"], provenance_section(runs, ds, provenance)))
     index = out / "index.html"
     index.write_text(page("evertcal: calibration report", sections), encoding="utf-8")

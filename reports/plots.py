@@ -22,6 +22,7 @@ __all__ = [
     "profile_figure",
     "rank_figure",
     "sweep_figure",
+    "utility_figure",
 ]
 
 BAND_QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
@@ -315,3 +316,38 @@ def pit_figure(pit: np.ndarray, ks_pvalue: float, title: str, path: Path) -> Non
     ax.set_title(f"{title}: KS p = {ks_pvalue:.2f}", fontsize=10)
     ax.legend(fontsize=7)
     _save(fig, path)
+
+
+def utility_figure(panels: list[dict], ylabel: str, path: Path) -> None:
+    """A design utility over the candidate grid: one panel per group and scene.
+
+    Each panel has ``title``, ``xlabel`` and ``series``: a list of dicts with ``label``,
+    ``x``, ``utility`` and ``mc_error`` (1-D, display units), drawn as lines with
+    error bars (the Monte Carlo error).
+    """
+    plt = _plt()
+    nrows, ncols = _grid(len(panels))
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(5.4 * ncols, 3.8 * nrows), squeeze=False, layout="constrained"
+    )
+    for ax, p in zip(axes.ravel(), panels, strict=False):
+        for s in p["series"]:
+            ax.errorbar(
+                s["x"],
+                s["utility"],
+                yerr=s["mc_error"],
+                marker="o",
+                ms=3,
+                lw=1.2,
+                capsize=2,
+                label=s["label"],
+            )
+        ax.set_xlabel(p["xlabel"])
+        ax.set_ylabel(ylabel)
+        ax.set_title(p["title"], fontsize=10)
+        if any(s["label"] for s in p["series"]):
+            ax.legend(fontsize=7)
+    for ax in axes.ravel()[len(panels) :]:
+        ax.remove()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)

@@ -39,6 +39,7 @@ SECTION_TITLES = {
     "diagnostics": "Diagnostics",
     "validation": "Validation against the seed",
     "numerics": "Numerics",
+    "design": "What to measure next",
     "provenance": "Provenance",
 }
 """The headings of the sections that do not belong to one scene."""

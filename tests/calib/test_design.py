@@ -287,3 +287,25 @@ def test_psis_weights_are_proportional_to_the_likelihood():
     lw, k = dc.psis(stats.norm.logpdf(1.0, x, 1.0)[None, :])
     assert np.exp(lw[0]) @ x == pytest.approx(0.5, abs=0.03)  # posterior N(1/2, 1/2)
     assert k[0] < 0.5
+
+
+def test_a_simulated_tube_loads_as_a_sweep_with_its_bracket():
+    """The study adds a simulated tube to the table: the loader reads back its steps."""
+    import pandas as pd
+
+    from evertcal.calib.design_study import SEED_CANDIDATE, outcome_rows
+    from evertcal.datasets import default_materials_path, default_path, load
+    from evertcal.datasets.intervals import collapse_intervals
+
+    p = dc.group_draws(known_run(collapse_factor=0.81, n=5), "LDPE", "everted")
+    out = dc.simulate(p, SEED_CANDIDATE, np.random.default_rng(0))
+    rows = outcome_rows(SEED_CANDIDATE, out, 0, "LDPE-everted-design")
+    frame = pd.concat([pd.read_csv(default_path()), rows], ignore_index=True)
+    ds = load(frame, materials=default_materials_path())
+    mine = ds.isel(obs=np.flatnonzero(ds["specimen"].values.astype(str) == "LDPE-everted-design"))
+    k = int(out["k"][0])
+    np.testing.assert_allclose(mine["tip_deflection"].values[:k], out["y"][0, :k], rtol=1e-12)
+    ci = collapse_intervals(mine)
+    mf = SEED_CANDIDATE.moment_fraction()
+    assert ci["moment_fraction_held"].values[0] == pytest.approx(mf[k - 1], rel=1e-9)
+    assert ci["moment_fraction_collapsed"].values[0] == pytest.approx(mf[k], rel=1e-9)

@@ -5,7 +5,7 @@ import argparse
 import pytest
 
 from evertcal import bench, cli
-from evertcal.calib import fit, model
+from evertcal.calib import design_core, fit, model
 from evertcal.calib import predict as pr
 from evertcal.cli import args as cli_args
 from evertcal.cli import predict as predict_cmd
@@ -33,6 +33,7 @@ def _choices(command, dest):
         ("allowable", "solve_for", pr.SOLVE_FOR),
         ("sbc", "law", (*model.COLLAPSE_LAWS, "both")),
         ("bench", "what", bench.NAMES),
+        ("design", "goal", design_core.GOALS),
     ],
 )
 def test_choices_are_the_owners(command, dest, owner):
@@ -63,6 +64,7 @@ def test_every_command_is_in_the_one_list():
         "report",
         "sbc",
         "sweep",
+        "design",
     }
     # each module of the list registers its own commands, and no module is left out
     import pkgutil
