@@ -34,7 +34,6 @@ from .design_core import (
     group_draws,
     information_gain,
     outcome_loglik,
-    psis,
     simulate,
     split_draws,
     weighted_quantiles,
@@ -223,11 +222,11 @@ def utility(d: Design, chosen) -> dict:
     parts, errs = [], []
     for a, x in enumerate(d.target_values):
         if d.goal == "modulus":
-            r = information_gain(ll[(a, a)], x)
+            r = information_gain(ll[(a, a)], x, d.psis(chosen, (a, a)))
             parts.append(r["utility"])
             errs.append(r["mc_error"])
             continue
-        lw, _ = psis(ll[(a, a)])
+        lw, _ = d.psis(chosen, (a, a))
         flat = np.full(x.size, -np.log(x.size))
         q0 = weighted_quantiles(x, flat)
         q1 = weighted_quantiles(x, lw)
@@ -301,9 +300,9 @@ def design(
         seed=seed,
         probs=probs,
     )
-    rows = []
+    rows, utility_of = [], {}
     for i, c in enumerate(candidates):
-        u = utility(d, [i])
+        u = utility_of[i] = utility(d, [i])
         kmax, share = d.khat([i])
         row = {**c.conditions(), "utility": u["utility"], "mc_error": u["mc_error"]}
         if goal == "discriminate":
@@ -323,7 +322,7 @@ def design(
     batch, chosen = [], []
     for _ in range(tubes):
         left = [i for i in range(len(candidates)) if i not in chosen]
-        scores = {i: utility(d, [*chosen, i]) for i in left}
+        scores = {i: utility(d, [*chosen, i]) if chosen else utility_of[i] for i in left}
         best = max(left, key=lambda i: scores[i]["utility"])
         chosen.append(best)
         batch.append(

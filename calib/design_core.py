@@ -113,7 +113,7 @@ __all__ = [
 GOALS = ("discriminate", "allowable", "modulus")
 DECISIVE = 0.95  # updated probability of the true law at which the comparison is decisive
 FLAG_SHARE = 0.2  # a candidate is flagged when this share of its outcomes has k > good_k
-NODES = 8  # Gauss-Hermite nodes in the new tube's log modulus
+NODES = 6  # Gauss-Hermite nodes in the new tube's log modulus (12 agree to 1e-3, tested)
 _CAP = 1e3  # m: a deflection beyond the hinge stands as this (its likelihood is nil)
 _LOG2PI = np.log(2.0 * np.pi)
 
@@ -328,16 +328,16 @@ def discrimination(ll: dict, probs=(0.5, 0.5)) -> dict:
     }
 
 
-def information_gain(ll: np.ndarray, x: np.ndarray) -> dict:
+def information_gain(ll: np.ndarray, x: np.ndarray, smoothed=None) -> dict:
     """Expected KL(posterior(y) || posterior) of a parameter with draws ``x`` (n,), in nats.
 
     ``ll`` (n_out, n): log-likelihood of each outcome at each draw. Each distribution is
     taken as Normal with the (PSIS-)weighted mean and variance of ``x``:
     KL = (v1 / v0 + (m1 - m0)^2 / v0 - 1 - log(v1 / v0)) / 2. Returns ``utility``,
-    ``mc_error`` and ``khat`` (n_out,).
+    ``mc_error`` and ``khat`` (n_out,). ``smoothed``: :func:`psis` of ``ll``, if known.
     """
     x = np.asarray(x, dtype=np.float64)
-    lw, k = psis(ll)
+    lw, k = psis(ll) if smoothed is None else smoothed
     w = np.exp(lw)
     m0, v0 = x.mean(), x.var()
     m1 = w @ x
@@ -391,10 +391,18 @@ class Design:
         keys = self.ll[chosen[0]].keys()
         return {key: sum(self.ll[c][key] for c in chosen) for key in keys}
 
+    def psis(self, chosen, key) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`psis` of a batch's summed log-likelihood ``key``, computed once."""
+        cache = self.__dict__.setdefault("_psis", {})
+        name = (tuple(sorted(chosen)), key)
+        if name not in cache:
+            cache[name] = psis(self.total(list(chosen))[key])
+        return cache[name]
+
     def khat(self, chosen) -> tuple[float, float]:
         """(max Pareto k, share of outcomes above ArviZ's threshold) of a batch's update."""
         ll = self.total(chosen)
-        ks = [psis(v)[1] for key, v in ll.items() if key[0] == key[1]]
+        ks = [self.psis(chosen, key)[1] for key in ll if key[0] == key[1]]
         k = np.concatenate(ks)
         limit = good_k(ll[next(iter(ll))].shape[-1])
         return float(np.max(k)), float(np.mean(k > limit))

@@ -1,9 +1,11 @@
 """``evertcal demo``: the main job on the bundled defaults, ending in the validation report.
 
-Five stages: load the bundled data, calibrate under both collapse laws, compare
-them by PSIS-LOO, predict at the seed's conditions, and run the quick forward
+Six stages: load the bundled data, calibrate under both collapse laws, compare
+them by PSIS-LOO, predict at the seed's conditions, rank candidate tubes at the
+seed's tube sizes (:mod:`evertcal.calib.design`), and run the quick forward
 benchmark (saved as ``bench_forward.json`` in ``--out``) whose results the report
-shows in its Numerics section.
+shows in its Numerics section. The demo ends with what to measure next: the best
+three candidates for deciding the collapse law and for the allowable load.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ def _cmd_demo(args) -> int:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    n_stages = 5
+    n_stages = 6
 
     def stage(i, text):
         print(f"[{i}/{n_stages}] {text}", file=sys.stderr, flush=True)
@@ -103,7 +105,9 @@ def _cmd_demo(args) -> int:
     stage(4, f"collapse probabilities and allowables (alpha = {ALPHA:g}) at the seed's conditions")
     predictions = seed_predictions(runs, ds, ALPHA)
     _print_predictions(predictions)
-    stage(5, "forward benchmark and the report")
+    stage(5, "what to measure next: candidate tubes at the seed's tube sizes")
+    designs = _designs(runs, note)
+    stage(6, "forward benchmark and the report")
     # the report times nothing: the benchmark's results go to a file, which it reads
     bench_json = write_json(
         bench_forward.run(quick=args.fast, progress=lambda m: None), out / "bench_forward.json"
@@ -119,6 +123,7 @@ def _cmd_demo(args) -> int:
         truth=default_truth(),
         predictions=predictions,
         progress=lambda m: note(m),
+        designs=designs,
     )
     best = comparison["ranking"][0]
     rank = "preferred" if clear else "higher-ranked, not clearly better"
@@ -129,7 +134,65 @@ def _cmd_demo(args) -> int:
         json.loads(runs[best].attrs["excluded_rows"]),
     )
     print(f"\nreport written to {index.resolve()}")
+    _print_designs(designs)
     return 0
+
+
+#: the demo's design: few simulated outcomes, few draws (its cost is a few seconds)
+DESIGN_SIZE = {"n_sim": 40, "max_draws": 400}
+#: the allowable's target: the seed's LDPE everted load sweep (m, Pa)
+DESIGN_TARGET = {
+    "material": "LDPE",
+    "construction": "everted",
+    "solve_for": "load",
+    "length": 0.357,
+    "pressure": 10.34e3,
+    "radius": 0.0127,
+    "thickness": 50.8e-6,
+}
+
+
+def _designs(runs: dict, note) -> dict:
+    """The bundled candidates ranked for deciding the law and for the allowable load."""
+    import time
+
+    from ..calib.design import design
+    from ..calib.design_candidates import default_candidates_path, load_candidates
+
+    cands = load_candidates(default_candidates_path())
+    pair = [runs["load"], runs["displacement"]]
+    t0 = time.perf_counter()
+    out = {
+        "discriminate": design(pair, cands, goal="discriminate", **DESIGN_SIZE),
+        "allowable": design(pair, cands, goal="allowable", target=DESIGN_TARGET, **DESIGN_SIZE),
+    }
+    note(f"{len(cands)} candidates, 2 goals in {time.perf_counter() - t0:.1f} s")
+    return out
+
+
+def _print_designs(designs: dict) -> None:
+    from .design import _show
+
+    heads = {
+        "discriminate": "to decide the collapse law (expected log Bayes factor for the true "
+        "law, nats; P that the comparison becomes decisive, >= 0.95 for the true law)",
+        "allowable": "to tighten the 5 % allowable load of LDPE everted at L = 0.357 m, "
+        "p = 10.34 kPa (expected shrinkage of its 90 % band)",
+    }
+    print("\nwhat to measure next (the bundled candidates, at the seed's tube sizes):")
+    for goal, result in designs.items():
+        print(f"  {heads[goal]}:")
+        for i, r in enumerate(result["candidates"][:3], 1):
+            dec = f", P decisive {r['p_decisive']:.2f}" if "p_decisive" in r else ""
+            coll = ", ".join(
+                f"{law} law {v['moment_fraction']:.2f} Q_max" for law, v in r["collapse"].items()
+            )
+            flag = "; refit advised (Pareto k)" if r["refit_advised"] else ""
+            print(
+                f"    {i}. {r['material']} {r['construction']} {r['scene'].replace('_', ' ')}, "
+                f"{_show(r)}: {r['utility']:.3g} +- {r['mc_error']:.2g}{dec}; simulated "
+                f"collapse {coll}{flag}"
+            )
 
 
 def _print_predictions(rows: list[dict]) -> None:

@@ -1,4 +1,4 @@
-"""`evertcal demo`, the README's first command: its five stages end in a report.
+"""`evertcal demo`, the README's first command: six stages, a report, what to measure next.
 
 The calibrations are the session's short bundled runs (tests/reports/conftest.py): the
 demo's own 4 x 1000 fits are what `make demo` runs; here the stages around them are tested.
@@ -8,7 +8,7 @@ import pytest
 
 
 @pytest.mark.slow
-def test_demo_runs_its_five_stages_and_writes_the_report(
+def test_demo_runs_its_six_stages_and_writes_the_report(
     bundled_runs, tmp_path, monkeypatch, capsys
 ):
     from evertcal.calib import fit
@@ -26,8 +26,8 @@ def test_demo_runs_its_five_stages_and_writes_the_report(
     # --fast: the inference benchmark's quick look, two nutpie chains with full warm-up
     assert calls == [("load", 2, 1000, 1000), ("displacement", 2, 1000, 1000)]
     captured = capsys.readouterr()
-    for i in range(1, 6):
-        assert f"[{i}/5]" in captured.err
+    for i in range(1, 7):
+        assert f"[{i}/6]" in captured.err
     assert "within 2 standard errors" in captured.err or "clear;" in captured.err
     # the verdict is said to be on synthetic data that encode the seed's claim
     assert "encodes the seed's claim, a displacement law, for LDPE everted" in captured.err
@@ -36,6 +36,11 @@ def test_demo_runs_its_five_stages_and_writes_the_report(
     assert "PSIS-LOO unreliable" in captured.err and "--cv kfold:5" in captured.err
     assert (out / "index.html").is_file()
     assert {p.name for p in out.glob("run_*.nc")} == {"run_load.nc", "run_displacement.nc"}
-    assert captured.out.rstrip().endswith(f"report written to {(out / 'index.html').resolve()}")
+    assert f"report written to {(out / 'index.html').resolve()}" in captured.out
+    # it ends with what to measure next: three candidates for each goal
+    tail = captured.out.split("what to measure next")[1]
+    assert tail.count("    1. ") == 2 and tail.count("    3. ") == 2
+    assert "to decide the collapse law" in tail and "allowable load" in tail
     html = (out / "index.html").read_text(encoding="utf-8")
     assert "allowable load" in html
+    assert "What to measure next" in html and (out / "design_discriminate.png").is_file()
