@@ -138,6 +138,7 @@ def study(
     import tempfile
     from pathlib import Path
 
+    from ..jsonout import dumps
     from .cluster import connect, map_indexed
     from .design import design
     from .design_candidates import default_candidates_path, load_candidates
@@ -168,21 +169,32 @@ def study(
     say(f"top candidate: {best.label()}")
     rng = np.random.default_rng(seed)
     items = []
-    for truth in ("load", "displacement"):
-        post = trees[truth]["posterior"]
-        n = post.sizes["chain"] * post.sizes["draw"]
-        for r in range(replications):
-            draw = int(rng.integers(n))
+    # replication-major, so that a study stopped early has both truths and both arms
+    for r in range(replications):
+        for truth in ("load", "displacement"):
+            post = trees[truth]["posterior"]
+            draw = int(rng.integers(post.sizes["chain"] * post.sizes["draw"]))
             for arm, cand in (("best", best), ("seed", SEED_CANDIDATE)):
                 items.append((truth, draw, arm, cand, runs[truth], seed + 1 + r, fit_kwargs))
+    log = folder / "design_study_results.jsonl"  # each result as it comes: a partial study
+    log.write_text("")
+
+    def done(i, result, n_done, total):
+        with log.open("a") as fh:
+            fh.write(dumps(result, indent=None) + "\n")
+        say(
+            f"replication {n_done}/{total} ({result['truth']}, {result['arm']}): "
+            f"{result['verdict']}"
+        )
+
     results = []
     with connect(scheduler, workers) as client:
         if client is None:
             for i, item in enumerate(items):
                 results.append(replicate(*item))
-                say(f"replication {i + 1}/{len(items)}: {results[-1]['verdict']}")
+                done(i, results[-1], i + 1, len(items))
         else:
-            results = map_indexed(client, replicate, items, name="design-study")
+            results = map_indexed(client, replicate, items, name="design-study", progress=done)
     rates = {}
     for arm in ("best", "seed"):
         for truth in ("load", "displacement"):

@@ -309,3 +309,32 @@ def test_a_simulated_tube_loads_as_a_sweep_with_its_bracket():
     mf = SEED_CANDIDATE.moment_fraction()
     assert ci["moment_fraction_held"].values[0] == pytest.approx(mf[k - 1], rel=1e-9)
     assert ci["moment_fraction_collapsed"].values[0] == pytest.approx(mf[k], rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("ranking", "diff", "se", "truth", "verdict"),
+    [
+        (["displacement", "load"], -9.0, 2.0, "displacement", "right"),
+        (["displacement", "load"], -9.0, 2.0, "load", "wrong"),
+        (["load", "displacement"], -3.0, 2.0, "load", "undecided"),  # within 2 se
+    ],
+)
+def test_study_verdict_is_the_two_standard_error_rule(ranking, diff, se, truth, verdict):
+    from evertcal.calib.design_study import _verdict
+
+    comparison = {
+        "ranking": ranking,
+        "elpd_diff": {ranking[0]: 0.0, ranking[1]: diff},
+        "dse": {ranking[0]: 0.0, ranking[1]: se},
+    }
+    assert _verdict(comparison, truth) == verdict
+
+
+def test_study_rates_count_and_refuse_no_replications():
+    from evertcal.calib.design_study import _rate, study
+
+    r = _rate([{"verdict": v} for v in ("right", "right", "wrong", "undecided")])
+    assert (r["n"], r["right"], r["wrong"], r["undecided"]) == (4, 2, 1, 1)
+    assert r["rate"] == 0.5 and r["se"] == pytest.approx(0.25)  # sqrt(0.5 * 0.5 / 4)
+    with pytest.raises(ValueError, match="replications must be an integer >= 1"):
+        study(0)
