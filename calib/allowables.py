@@ -19,7 +19,7 @@ from .draws import STATS, posterior_parameters, quantiles
 from .prediction import evaluate
 from .ranges import CONDITIONS, UNITS, check_pairs, condition_arrays, extrapolation
 
-__all__ = ["SOLVE_FOR", "allowable"]
+__all__ = ["SOLVE_FOR", "allowable", "per_draw_allowable"]
 
 SOLVE_FOR = ("load", "length", "pressure")
 _BISECT_RTOL = 4e-16  # bisection in log x stops when hi / lo - 1 is below this
@@ -70,7 +70,7 @@ def _bisect_xi(fun, target, lo, hi, iterations=64):
     return lo
 
 
-def _per_draw(params, solve_for, z, given):
+def per_draw_allowable(params, solve_for, z, given):
     """Each draw's solution of P_draw = alpha, shape (n, c); +inf where none exists."""
     Q, L, p, R, t = (None if given[k] is None else given[k][None, :] for k in CONDITIONS)
     law = params["law"]
@@ -207,7 +207,7 @@ def allowable(
             "discrepancy term (discrepancy='hsgp'): its deflection is not the law's alone"
         )
     z = float(ndtri(a))
-    per = _per_draw(params, solve_for, z, cond)  # (n, c)
+    per = per_draw_allowable(params, solve_for, z, cond)  # (n, c)
 
     def mean_p(x, live):
         args = {k: (x if v is None else v[live]) for k, v in cond.items()}

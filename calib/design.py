@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.special import ndtri
 
-from .allowables import SOLVE_FOR, _per_draw
+from .allowables import SOLVE_FOR, per_draw_allowable
 from .crossval import good_k
 from .design_candidates import Candidate
 from .design_core import (
@@ -114,7 +114,7 @@ def _goal_values(goal, target, runs, inner) -> list:
             if k in target and k != target["solve_for"]
         }
         given[target["solve_for"]] = None
-        x = _per_draw(p, target["solve_for"], float(ndtri(target["alpha"])), given)[:, 0]
+        x = per_draw_allowable(p, target["solve_for"], float(ndtri(target["alpha"])), given)[:, 0]
         if not np.all(np.isfinite(x)):
             raise ValueError(
                 f"the {target['solve_for']} allowable at the target is infinite for some draws "

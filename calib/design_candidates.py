@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from .ranges import CONDITIONS
-from .sweep_grid import KINDS, GridError, _condition, _parse_value
+from .sweep_grid import KINDS, GridError, parse_condition, parse_value
 
 __all__ = [
     "MAX_STEPS",
@@ -134,7 +134,7 @@ class Candidate:
 
 
 def _sweep_value(spec, name: str, kind: str) -> float:
-    value = _parse_value(spec, kind, name)
+    value = parse_value(spec, kind, name)
     if not np.isfinite(value) or value <= 0:
         raise GridError(f"{name} must be > 0 and finite, got {spec!r}")
     return float(value)
@@ -175,7 +175,7 @@ def _block(spec, source: str) -> list[Candidate]:
     )
     if start is None:
         raise GridError(f"{source}: a pressure_sweep needs 'start' (e.g. 27.58 kPa)")
-    values = {k: _condition(k, spec[k]).values for k in fixed_names}
+    values = {k: parse_condition(k, spec[k]).values for k in fixed_names}
     if scene == "length_sweep" and float(values["load"].min()) <= 0:
         raise GridError(f"{source}: load must be > 0 N in a length_sweep, got 0")
     if scene == "pressure_sweep" and float(values["load"].min()) <= 0:
@@ -230,6 +230,6 @@ def load_candidates(path) -> list[Candidate]:
 
 def default_candidates_path() -> Path:
     """The bundled default candidates file (the seed's tube sizes)."""
-    from ..datasets.bundled import _data
+    from ..datasets.bundled import data_path
 
-    return _data("design_candidates.yaml")
+    return data_path("design_candidates.yaml")

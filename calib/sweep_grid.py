@@ -29,7 +29,17 @@ import numpy as np
 from .ranges import CONDITIONS
 from .ranges import UNITS as SI_UNITS
 
-__all__ = ["CONDITIONS", "LONG_NAMES", "Condition", "Grid", "GridError", "load_grid", "parse_grid"]
+__all__ = [
+    "CONDITIONS",
+    "LONG_NAMES",
+    "Condition",
+    "Grid",
+    "GridError",
+    "load_grid",
+    "parse_condition",
+    "parse_grid",
+    "parse_value",
+]
 
 KINDS = {
     "load": "force",
@@ -130,7 +140,8 @@ class Grid:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _parse_value(text, kind: str, name: str) -> float:
+def parse_value(text, kind: str, name: str) -> float:
+    """One quantity with a unit (``'10.34 kPa'``) of the given kind, in SI; GridError if not."""
     from ..datasets.units import parse
 
     if isinstance(text, bool) or not isinstance(text, str | int | float):
@@ -182,22 +193,23 @@ def _range(spec: Mapping, name: str) -> np.ndarray:
             f"{name}: log spacing needs start > 0 and stop > 0, got start={start!r}, stop={stop!r}"
         )
     kind = KINDS[name]
-    a = _parse_value(f"{start!r} {unit}", kind, f"{name}.start")
-    b = _parse_value(f"{stop!r} {unit}", kind, f"{name}.stop")
+    a = parse_value(f"{start!r} {unit}", kind, f"{name}.start")
+    b = parse_value(f"{stop!r} {unit}", kind, f"{name}.stop")
     return np.geomspace(a, b, num) if spacing == "log" else np.linspace(a, b, num)
 
 
-def _condition(name: str, spec) -> Condition:
+def parse_condition(name: str, spec) -> Condition:
+    """One condition of a grid file: a quantity, a list of them, or a range mapping."""
     kind = KINDS[name]
     if isinstance(spec, Mapping):
         values, varying = _range(spec, name), True
     elif isinstance(spec, list):
         if not spec:
             raise GridError(f"{name}: the list of values is empty")
-        values = np.array([_parse_value(v, kind, f"{name}[{i}]") for i, v in enumerate(spec)])
+        values = np.array([parse_value(v, kind, f"{name}[{i}]") for i, v in enumerate(spec)])
         varying = True
     else:
-        values, varying = np.array([_parse_value(spec, kind, name)]), False
+        values, varying = np.array([parse_value(spec, kind, name)]), False
     if not np.all(np.isfinite(values)):
         raise GridError(f"{name} must be finite, got {float(values[~np.isfinite(values)][0])!r}")
     unit = SI_UNITS[name]
@@ -255,7 +267,7 @@ def parse_grid(spec, source: str = "grid") -> Grid:
         if not isinstance(spec[key], str) or not spec[key]:
             raise GridError(f"{key} must be a non-empty string, got {spec[key]!r}")
     order = [k for k in spec if k in CONDITIONS]
-    conditions = {name: _condition(name, spec[name]) for name in order}
+    conditions = {name: parse_condition(name, spec[name]) for name in order}
     grid = Grid(str(spec["material"]), str(spec["construction"]), conditions)
     if not grid.dims:
         raise GridError(

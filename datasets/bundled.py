@@ -16,6 +16,7 @@ import xarray as xr
 from .loader import load
 
 __all__ = [
+    "data_path",
     "default_materials_path",
     "default_path",
     "default_truth",
@@ -24,24 +25,25 @@ __all__ = [
 ]
 
 
-def _data(name: str) -> Path:
+def data_path(name: str) -> Path:
+    """Path of a bundled data file, by its name in ``evertcal/datasets/data``."""
     # The package is installed as files (editable or not), so the resource is a real path.
     return Path(str(resources.files("evertcal.datasets").joinpath("data", name)))
 
 
 def default_path() -> Path:
     """Path of the bundled default measurement table, ``default.csv``."""
-    return _data("default.csv")
+    return data_path("default.csv")
 
 
 def default_materials_path() -> Path:
     """Path of the bundled materials table, ``materials.csv`` (tensile moduli)."""
-    return _data("materials.csv")
+    return data_path("materials.csv")
 
 
 def default_truth_path() -> Path:
     """Path of the ground truth of the default dataset, ``default_truth.json``."""
-    return _data("default_truth.json")
+    return data_path("default_truth.json")
 
 
 def default_truth() -> dict:

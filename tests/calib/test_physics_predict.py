@@ -70,7 +70,7 @@ def test_allowables_put_the_root_moment_with_weight_at_alpha(run, solve_for):
     given = {"load": np.array([0.1]), "length": np.array([0.357]), "pressure": np.array([10e3])}
     given[solve_for] = None
     given |= {"radius": np.array([R]), "thickness": np.array([T])}
-    x = allowables._per_draw(params, solve_for, z, given)[:, 0]
+    x = allowables.per_draw_allowable(params, solve_for, z, given)[:, 0]
     cond = {
         k: (x if v is None else v[0])
         for k, v in given.items()
@@ -91,7 +91,7 @@ def test_the_weightless_only_inverses_refuse_a_weighted_run(run):
     given = {"load": None, "length": np.array([0.357]), "pressure": np.array([10e3])}
     given |= {"radius": np.array([R]), "thickness": np.array([T])}
     with pytest.raises(ValueError, match="displacement law are weightless only"):
-        allowables._per_draw(params, "load", -1.6, given)
+        allowables.per_draw_allowable(params, "load", -1.6, given)
     with pytest.raises(ValueError, match="contact inverse is weightless only"):
         contact.contact(
             run, 0.02, 0.3, 10e3, material="LDPE", construction="everted", radius=R, thickness=T
