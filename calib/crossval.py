@@ -51,6 +51,26 @@ brackets are scored jointly, since they share the tube.
   + threshold_resolution^2) (:func:`evertcal.calib.likelihood.interval_logp_np`).
 - Everything is accumulated in log space (logsumexp).
 
+The physics options, scored as the run fitted them
+--------------------------------------------------
+- Self-weight (``Settings.self_weight = "data"``, :mod:`evertcal.calib.physics`): each
+  held-out row keeps its own weight per length w from the data, as in the fit. Its
+  deflection is y(Q, w) - y(0, w) (:func:`evertcal.forward.tip_deflection` with
+  ``weight_per_length=w`` at pressure p s, capped where (Q L + w L^2 / 2) / (p s R^3)
+  reaches XI_CAP, as the model caps it), which still scales as 1 / E, so the modulus
+  quadrature above is unchanged; the load law's brackets are in the root moment
+  (Q L + w L^2 / 2) / (pi p R^3), and the displacement law's ends are the weighted
+  deflections. With w = 0 on every row the score is the weightless one.
+- ``straight_near_hinge``: ``"scaled"`` (the default) is the wrinkle scale
+  smoothmax(1, f_new) above; ``"hinge"`` is the plain law, s = 1 for every tube, so
+  the deflections do not depend on f_new and the joint score is the deflections' times
+  the bracket probability. ``"elastica"`` is refused: its deflection does not scale as
+  1 / E, which the modulus quadrature relies on.
+- Discrepancy (``"hsgp"``): each draw's exp(delta_g(xi_L)) multiplies the deflections
+  (:func:`evertcal.calib.draws.discrepancy_factor`), shared with the group.
+- Errors in variables (``pressure_accuracy``, ``radius_accuracy`` or a data column) are
+  refused: a new tube's own gauge offsets and radius error are not integrated out yet.
+
 Not scored: marker deflections of profile and obstacle scenes, and tip slopes.
 They are left out of every held-out score (a marginal score of the rest, the
 same for both laws), and they still inform every refit that trains on their
@@ -81,6 +101,7 @@ import xarray as xr
 from scipy import special
 
 from ..forward import tip_deflection
+from . import physics
 from .cluster import connect, map_indexed
 from .draws import (
     discrepancy_factor,
@@ -210,21 +231,31 @@ def _flat_sigma(post: xr.Dataset, material: str, construction: str, index=None) 
 
 
 def _unit_deflection(
-    term: dict, rows, scale, law: str, end: str = "", params: dict | None = None
+    term: dict, rows, scale, opts: dict, end: str = "", params: dict | None = None
 ) -> np.ndarray:
     """Modelled tip deflection at E = 1 for wrinkle scale ``scale`` (S, ..., 1), rows last.
 
     The model's xi_L / s is capped at XI_CAP (huge but finite near the hinge): the
-    pressure is raised to at least Q L / (R^3 XI_CAP), which is the same thing. A run
-    with a discrepancy term multiplies it by each draw's exp(delta_g(xi_L)), which the
-    held-out tube shares with its group (:mod:`evertcal.calib.draws`).
+    pressure is raised to at least Q L / (R^3 XI_CAP), which is the same thing. With
+    self-weight (``opts["weighted"]``, :mod:`evertcal.calib.physics`) the deflection is
+    y(Q, w) - y(0, w) = s p L^2 / (E t) F(A / s, B / s) with the row's w, which is
+    :func:`evertcal.forward.tip_deflection` with ``weight_per_length=w`` at pressure p s,
+    and its cap on the root moment (A + B) / s <= XI_CAP is the pressure raised to at
+    least (Q L + w L^2 / 2) / (R^3 XI_CAP); either way y scales as 1 / E. A run with a
+    discrepancy term multiplies it by each draw's exp(delta_g(xi_L)), which the held-out
+    tube shares with its group (:mod:`evertcal.calib.draws`).
     """
-    q, length, p, r, t = (
+    q, length, p, r, t, w = (
         np.asarray(term[f"{k}{end}"], dtype=np.float64)[rows]
-        for k in ("load", "length", "pressure", "radius", "thickness")
+        for k in ("load", "length", "pressure", "radius", "thickness", "weight")
     )
-    p_eff = np.maximum(p * scale, q * length / (r**3 * XI_CAP))
-    y = tip_deflection(q, length, p_eff, r, t, 1.0, law=law)
+    if opts["weighted"] and np.any(w > 0):
+        moment = q * length + 0.5 * w * length**2
+        p_eff = np.maximum(p * scale, moment / (r**3 * XI_CAP))
+        y = tip_deflection(q, length, p_eff, r, t, 1.0, law=opts["law"], weight_per_length=w)
+    else:
+        p_eff = np.maximum(p * scale, q * length / (r**3 * XI_CAP))
+        y = tip_deflection(q, length, p_eff, r, t, 1.0, law=opts["law"])
     factor = None if params is None else discrepancy_factor(params, q * length / (p * r**3))
     if factor is None:
         return y
@@ -354,15 +385,23 @@ def heldout_score(
         if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < 2:
             raise ValueError(f"{label} must be an integer >= 2, got {value!r}")
     settings = run_settings(run)
-    if settings.self_weight != "off" or settings.pressure_accuracy or settings.radius_accuracy:
+    if settings.pressure_accuracy or settings.radius_accuracy:
+        _refuse_accuracy(settings.pressure_accuracy, settings.radius_accuracy)
+    if settings.straight_near_hinge == "elastica":
         raise ValueError(
-            "held-out tubes are scored with the weightless model at exact conditions; a run "
-            f"fitted with self_weight={settings.self_weight!r}, pressure_accuracy="
-            f"{settings.pressure_accuracy!r} Pa, radius_accuracy={settings.radius_accuracy!r} m "
-            "cannot be scored by grouped cross-validation yet"
+            "held-out tubes are scored with the small-rotation deflection, whose 1 / E "
+            "scaling the modulus quadrature uses; straight_near_hinge='elastica' cannot be "
+            "scored by grouped cross-validation yet (use 'scaled' or 'hinge')"
         )
-    data = prepare(heldout)
-    law = settings.law
+    data = physics.weighted_data(prepare(heldout), settings)
+    accuracy = [physics.accuracies(data, settings, k) for k in ("pressure", "radius")]
+    if any(a.any() for a in accuracy):  # a data column's accuracy
+        _refuse_accuracy(*(float(a.max()) for a in accuracy))
+    opts = {
+        "law": settings.law,
+        "weighted": settings.self_weight == "data",
+        "hinge": settings.straight_near_hinge == "hinge",
+    }
     cache: dict = {}
     rows = []
     tip, col = data.tip, data.collapse
@@ -376,7 +415,8 @@ def heldout_score(
         if (m, c) not in cache:
             cache[m, c] = _group_draws(run, m, c, max_draws, seed)
         p = cache[m, c]
-        lp, lp_tip, lp_col = _specimen_logp(p, tip, t_rows, col, c_rows, law, (nodes, factor_nodes))
+        nn = (nodes, factor_nodes)
+        lp, lp_tip, lp_col = _specimen_logp(p, tip, t_rows, col, c_rows, opts, nn)
         n_draws = lp.size
         rows.append(
             {
@@ -398,7 +438,16 @@ def heldout_score(
     return rows
 
 
-def _specimen_logp(p, tip, t_rows, col, c_rows, law, nodes):
+def _refuse_accuracy(pressure: float, radius: float):
+    raise ValueError(
+        "held-out tubes are scored at their recorded pressure and radius; a run fitted with "
+        f"errors in variables (pressure accuracy {pressure!r} Pa, radius accuracy {radius!r} "
+        "m, from Settings or a data column) cannot be scored by grouped cross-validation yet "
+        "(the accuracies must be 0)"
+    )
+
+
+def _specimen_logp(p, tip, t_rows, col, c_rows, opts, nodes):
     """Per-draw log p_s of one specimen: (joint, deflections alone, brackets alone)."""
     nodes, f_nodes = nodes
     S = p["modulus"].size
@@ -412,21 +461,21 @@ def _specimen_logp(p, tip, t_rows, col, c_rows, law, nodes):
         if c_rows.size:
             lo = float(np.max(col["lo"][c_rows]))
             hi = float(np.min(col["hi"][c_rows]))
-        whole = _load_tip(p, tip, t_rows, y, law, nodes, f_nodes, 0.0, np.inf)
+        whole = _load_tip(p, tip, t_rows, y, opts, nodes, f_nodes, 0.0, np.inf)
         if not lo < hi:  # brackets that do not overlap: no one tube has them all
             return np.full(S, -np.inf), whole, np.full(S, -np.inf)
         if not c_rows.size:
             return whole, whole, zeros
         log_pb = interval_logp_np(lo, hi, p["collapse_factor"], p["collapse_scatter"])
-        given = _load_tip(p, tip, t_rows, y, law, nodes, f_nodes, lo, hi)
+        given = _load_tip(p, tip, t_rows, y, opts, nodes, f_nodes, lo, hi)
         return log_pb + given, whole, log_pb
-    a = _unit_deflection(tip, t_rows, np.ones((S, 1)), law, params=p)
+    a = _unit_deflection(tip, t_rows, np.ones((S, 1)), opts, params=p)
     if p["collapse_law"] != "displacement" or not c_rows.size:
         joint, _ = _integrate_modulus(a, y, sigma, m, tau, None, nodes)
         return joint, joint, zeros
     ends = []
     for end, present, absent in (("held", "has_lo", 0.0), ("collapsed", "has_hi", np.inf)):
-        unit = _unit_deflection(col, c_rows, np.ones((S, 1)), law, f"_{end}", p)  # (S, b)
+        unit = _unit_deflection(col, c_rows, np.ones((S, 1)), opts, f"_{end}", p)  # (S, b)
         ends.append(np.where(col[present][c_rows], unit, absent))
     thr = p["displacement_threshold"][:, None, None]
     spread = p["threshold_spread"][:, None, None]
@@ -441,7 +490,7 @@ def _specimen_logp(p, tip, t_rows, col, c_rows, law, nodes):
     return joint, alone, col_alone
 
 
-def _load_tip(p, tip, t_rows, y, law, nodes, f_nodes, lo, hi):
+def _load_tip(p, tip, t_rows, y, opts, nodes, f_nodes, lo, hi):
     """Log E[prod_i N(y_i | .) | lo < f_new <= hi] of a load-law tube, per draw."""
     S = p["modulus"].size
     if not t_rows.size:
@@ -452,7 +501,9 @@ def _load_tip(p, tip, t_rows, y, law, nodes, f_nodes, lo, hi):
         z_hi = (np.log(hi) - np.log(cf)) / scat
     z, w = _cdf_nodes(z_lo, z_hi, f_nodes)  # (S, nf), (nf,)
     scale = smoothmax1(cf[:, None] * np.exp(scat[:, None] * z))
-    a = _unit_deflection(tip, t_rows, scale[..., None], law, params=p)  # (S, nf, n)
+    if opts["hinge"]:  # the plain law: the deflections do not move with f_new
+        scale = np.ones_like(scale)
+    a = _unit_deflection(tip, t_rows, scale[..., None], opts, params=p)  # (S, nf, n)
     col = (slice(None), None)
     tip_f, _ = _integrate_modulus(
         a, y, p["sigma"][col], np.log(p["modulus"])[col], p["modulus_scatter"][col], None, nodes

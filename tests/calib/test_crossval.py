@@ -30,7 +30,7 @@ def _subset(ds, specimens):
     return ds.isel(obs=np.flatnonzero(np.isin(ds["specimen"].values.astype(str), specimens)))
 
 
-def hand_posterior(law="load", draws=3, sigma=0.002, seed=1):
+def hand_posterior(law="load", draws=3, sigma=0.002, seed=1, **options):
     """A run made by hand: LDPE and nylon, everted and straight, ``draws`` draws, 1 chain."""
     rng = np.random.default_rng(seed)
     shape = (1, draws)
@@ -63,12 +63,18 @@ def hand_posterior(law="load", draws=3, sigma=0.002, seed=1):
         )
         post["threshold_scatter"] = (("chain", "draw"), near(0.03, 0.1))
     tree = xr.DataTree.from_dict({"posterior": xr.Dataset(post, coords=coords)})
-    tree.attrs["settings"] = json.dumps(Settings(collapse_law=law).to_dict())
+    tree.attrs["settings"] = json.dumps(Settings(collapse_law=law, **options).to_dict())
     return tree
 
 
-def brute_force(run, held, n=100_000, seed=7):
-    """log mean over simulated new tubes of density x indicator, per specimen and draw."""
+def brute_force(run, held, n=100_000, seed=7, weight=0.0, hinge=False):
+    """log mean over simulated new tubes of density x indicator, per specimen and draw.
+
+    ``weight``: every row's self-weight w (N/m): deflections y(Q, w) - y(0, w) from
+    :func:`tip_deflection` and brackets in the root moment Q L + w L^2 / 2 (the model of
+    ``self_weight="data"``, calib/physics.py). ``hinge``: wrinkle scale 1 (the plain law).
+    """
+    bracket = "_weighted" if weight > 0 else ""
     from evertcal.calib.draws import posterior_parameters
 
     rng = np.random.default_rng(seed)
@@ -92,10 +98,11 @@ def brute_force(run, held, n=100_000, seed=7):
             scale = np.ones(n)
             if p["collapse_law"] == "load":
                 f = p["collapse_factor"][s] * np.exp(p["collapse_scatter"][s] * z[1])
-                scale = smoothmax1(f)
+                scale = np.ones(n) if hinge else smoothmax1(f)
                 inside = np.ones(n, bool)
+                col = data.collapse
                 for j in b:
-                    inside &= (f > data.collapse["lo"][j]) & (f <= data.collapse["hi"][j])
+                    inside &= (f > col[f"lo{bracket}"][j]) & (f <= col[f"hi{bracket}"][j])
             else:
                 spread = np.hypot(post["threshold_scatter"].values.ravel()[s], res)
                 d = p["displacement_threshold"][s] * np.exp(spread * z[2])
@@ -111,7 +118,7 @@ def brute_force(run, held, n=100_000, seed=7):
                             col[f"{k}_{end}"][j]
                             for k in ("load", "length", "pressure", "radius", "thickness")
                         ]
-                        y_end = tip_deflection(*cond, E)
+                        y_end = tip_deflection(*cond, E, weight_per_length=weight)
                         ends.append(y_end if col[has][j] else np.full(n, absent))
                     inside &= (d > ends[0]) & (d <= ends[1])
             lp_col.append(np.log(inside.mean()))
@@ -124,6 +131,7 @@ def brute_force(run, held, n=100_000, seed=7):
                     d_t["radius"][t],
                     d_t["thickness"][t],
                     E[:, None],
+                    weight_per_length=weight,
                 )
                 with np.errstate(invalid="ignore"):
                     dens = -0.5 * ((d_t["y"][t] - mu) / sig[s]) ** 2
@@ -157,6 +165,110 @@ def test_new_tube_score_matches_brute_force_monte_carlo(data, law):
     assert rows["LDPE-straight-load-1"]["collapse_law"] == "load"
     assert rows["LDPE-everted-load-1"]["collapse_law"] == law
     assert rows["LDPE-everted-profile-305mm-1"]["n_tip"] == 0
+
+
+def _with_weight(ds, w, resample=False, seed=3):
+    """``ds`` with every row's w; ``resample``: tip deflections drawn from the weighted model
+    (forward.tip_deflection at the hand posterior's LDPE modulus 2.3e8 Pa and wrinkle scale
+    smoothmax(1, 1.05) for straight tubes, plus 2 mm noise; NaN where it has collapsed)."""
+    out = ds.assign(weight_per_length=("obs", np.full(ds.sizes["obs"], float(w))))
+    if resample:
+        scale = np.where(ds["construction"].values.astype(str) == "straight", smoothmax1(1.05), 1)
+        cond = [ds[k].values for k in ("load", "length", "pressure", "radius", "thickness")]
+        cond[2] = cond[2] * scale
+        y = tip_deflection(*cond, 2.3e8, weight_per_length=w)
+        y = y + 0.002 * np.random.default_rng(seed).normal(size=y.shape)
+        keep = np.isfinite(ds["tip_deflection"].values) & np.isfinite(y)
+        out["tip_deflection"] = ("obs", np.where(keep, y, np.nan))
+    return out
+
+
+WEIGHTED = HELD[:3]  # the profile scene's rows are weightless only (calib/physics.py)
+
+
+@pytest.mark.parametrize("law", ["load", "displacement"])
+def test_self_weight_zero_scores_as_the_weightless_run(data, law):
+    """w = 0 on every row: a run fitted with self_weight="data" is the weightless model."""
+    held = _with_weight(_subset(data, list(HELD)), 0.0)
+    off = cv.heldout_score(hand_posterior(law), held)
+    on = cv.heldout_score(hand_posterior(law, self_weight="data"), held)
+    for a, b in zip(off, on, strict=True):
+        assert a["specimen"] == b["specimen"]
+        for key in ("logp", "logp_tip", "logp_collapse"):
+            np.testing.assert_allclose(b[key], a[key], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("law", ["load", "displacement"])
+def test_self_weight_score_matches_brute_force_monte_carlo(data, law):
+    """w = 0.07 N/m (an everted LDPE tube with its tail, issue 11): new tubes simulated with
+    forward.tip_deflection(weight_per_length=w) and brackets in Q L + w L^2 / 2."""
+    w = 0.07
+    run = hand_posterior(law, self_weight="data")
+    held = _with_weight(_subset(data, list(WEIGHTED)), w, resample=True)
+    rows = {r["specimen"]: r for r in cv.heldout_score(run, held)}
+    assert set(rows) == set(WEIGHTED)
+    mc = brute_force(run, held, weight=w)
+    weightless = {r["specimen"]: r for r in cv.heldout_score(hand_posterior(law), held)}
+    moved, resolved = 0.0, []
+    for name, (lp, se, lp_col) in mc.items():
+        r = rows[name]
+        assert np.all(np.isfinite(r["logp"]))
+        # where one simulated tube carries the MC mean (se near 1: the deflections and a
+        # displacement bracket pin the modulus to a corner the prior rarely reaches) the
+        # MC itself is not resolved and says nothing; elsewhere it must agree
+        ok = se < 0.3
+        resolved.append(ok)
+        assert np.all(np.abs(r["logp"] - lp)[ok] < 4 * se[ok] + 2e-3), (name, r["logp"], lp, se)
+        # the brackets alone: the MC error of log p is sqrt((1 - p) / (n p))
+        p = np.exp(lp_col)
+        tol = 4 * np.sqrt((1 - p) / (100_000 * p)) + 1e-3
+        assert np.all(np.abs(r["logp_collapse"] - lp_col) < tol), (name, r["logp_collapse"], lp_col)
+        moved = max(moved, float(np.abs(weightless[name]["logp"] - r["logp"]).max()))
+    assert np.mean(np.concatenate(resolved)) >= 0.5
+    assert moved > 1.0  # the weight matters at this w: the check above has teeth
+
+
+def test_hinge_score_matches_brute_force_monte_carlo(data):
+    """straight_near_hinge="hinge": wrinkle scale 1 (the plain law), new tubes simulated."""
+    run = hand_posterior("load", straight_near_hinge="hinge")
+    held = _subset(data, ["LDPE-everted-load-1", "LDPE-everted-pressure-2"])
+    rows = {r["specimen"]: r for r in cv.heldout_score(run, held)}
+    mc = brute_force(run, held, hinge=True)
+    for name, (lp, se, _) in mc.items():
+        r = rows[name]
+        assert np.abs(r["logp"] - lp).max() < 4 * se.max() + 2e-3, (name, r["logp"], lp, se)
+        # the plain law's deflections do not move with the collapse factor: joint = sum
+        np.testing.assert_allclose(r["logp"], r["logp_tip"] + r["logp_collapse"], atol=1e-9)
+
+
+def test_hinge_and_scaled_differ_for_a_straight_tube_past_the_hinge(data):
+    """Straight LDPE held loads beyond Q_max: the plain law caps them at XI_CAP (huge
+    deflections), the scaled law does not, so the scores must differ, hinge far worse."""
+    held = _subset(data, ["LDPE-straight-load-1"])
+    (scaled,) = cv.heldout_score(hand_posterior("load"), held)
+    (hinge,) = cv.heldout_score(hand_posterior("load", straight_near_hinge="hinge"), held)
+    assert hinge["elpd_tip"] < scaled["elpd_tip"] - 10
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"pressure_accuracy": 345.0}, "errors in variables"),
+        ({"radius_accuracy": 1e-4}, "errors in variables"),
+        ({"straight_near_hinge": "elastica"}, "straight_near_hinge='elastica' cannot be scored"),
+    ],
+)
+def test_heldout_score_refuses_what_it_cannot_score_exactly(data, options, match):
+    held = _subset(data, ["LDPE-everted-load-1"])
+    with pytest.raises(ValueError, match=match):
+        cv.heldout_score(hand_posterior("load", **options), held)
+
+
+def test_heldout_score_refuses_an_accuracy_column(data):
+    held = _subset(data, ["LDPE-everted-load-1"])
+    held = held.assign(pressure_accuracy=("obs", np.full(held.sizes["obs"], 345.0)))
+    with pytest.raises(ValueError, match="errors in variables"):
+        cv.heldout_score(hand_posterior("load"), held)
 
 
 def test_sharp_deflections_are_integrated_by_the_adaptive_nodes(data):

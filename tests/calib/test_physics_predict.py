@@ -99,7 +99,8 @@ def test_the_weightless_only_inverses_refuse_a_weighted_run(run):
 
 
 @pytest.mark.parametrize(
-    "settings", [{"self_weight": "data"}, {"pressure_accuracy": 345.0}, {"radius_accuracy": 1e-4}]
+    "settings",
+    [{"pressure_accuracy": 345.0}, {"radius_accuracy": 1e-4}, {"straight_near_hinge": "elastica"}],
 )
 def test_grouped_cross_validation_refuses_a_run_with_physics_options(settings):
     from evertcal.calib.crossval import heldout_score
