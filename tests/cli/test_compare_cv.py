@@ -166,3 +166,40 @@ def test_compare_cv_passes_scheduler_and_workers(hand_run, tmp_path, monkeypatch
     with pytest.raises(SystemExit):
         main(["compare", *runs, "--cv", "kfold:2", "--workers", "0"])
     assert "--workers must be an integer >= 1" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_compare_cv_specimen_prefers_self_weight_on_data_with_self_weight(tmp_path, capsys):
+    """Data from the self-weight world of datasets/worlds.py (its own beam integration, w =
+    rho_A g0 2 pi R n recorded per row): everted LDPE and nylon, load and pressure sweeps
+    (the sag's root moment w L^2 / 2 is largest against pi p R^3 at low pressure), two
+    tubes each. Two runs that differ only in self_weight; leave-one-specimen-out refits
+    must prefer the run that models the weight, in total."""
+    from evertcal.datasets.worlds import World, generate
+
+    frame, _ = generate(World(mechanisms=("self_weight",), n_specimens=2, record_weight=True))
+    keep = (frame["construction"] == "everted") & frame["scene"].isin(
+        ["load_sweep", "pressure_sweep"]
+    )
+    data = tmp_path / "weighted.csv"
+    frame[keep].to_csv(data, index=False)
+    short = ["--draws", "200", "--tune", "200", "--chains", "2"]
+    runs = []
+    for sw in ("data", "off"):
+        out = tmp_path / f"sw-{sw}.nc"
+        args = ["calibrate", str(data), "--self-weight", sw, "--out", str(out), *short]
+        assert main([*args, "--json"]) == 0
+        runs.append(str(out))
+    capsys.readouterr()
+    assert main(["compare", *runs, "--cv", "specimen", *short, "--json"]) == 0
+    cvr = json.loads(capsys.readouterr().out)["cv"]
+    on, off = runs  # names are the paths: both runs use the load law
+    assert cvr["names"] == [on, off]
+    assert cvr["n_folds"] == cvr["total"]["n_specimens"] == 8
+    assert cvr["settings"][on]["self_weight"] == "data"
+    assert cvr["settings"][off]["self_weight"] == "off"
+    total = cvr["total"]
+    assert total["diff"] == pytest.approx(total["elpd"][on] - total["elpd"][off])
+    assert total["better"] == on and total["diff"] > 0, total
+    favour = [r["elpd"][on] > r["elpd"][off] for r in cvr["pointwise"]]
+    assert sum(favour) >= 6, cvr["pointwise"]  # not one tube's doing
