@@ -29,7 +29,7 @@ from . import (
     sweep,
 )
 
-__all__ = ["COMMANDS", "build_parser", "main"]
+__all__ = ["COMMANDS", "build_parser", "main", "run"]
 
 #: The subcommand modules, in the order ``evertcal --help`` lists them.
 COMMANDS = (forward, bench, calibrate, demo, predict, contact, report, sbc, sweep, study, design)
@@ -59,3 +59,18 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"\nevertcal {args.command}: interrupted", file=sys.stderr, flush=True)
         return 130
+
+
+def run() -> None:
+    """The console entry point: :func:`main`, then exit with its code.
+
+    After an interrupt has been answered (exit 130) further SIGINTs are ignored, so that
+    one a sampler's threads deliver late, or a second Ctrl-C, cannot turn the exit into a
+    death by signal while the interpreter shuts down.
+    """
+    import signal
+
+    code = main()
+    if code == 130:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise SystemExit(code)
