@@ -28,7 +28,7 @@ import os
 import sys
 import uuid
 
-__all__ = ["close_client", "connect", "make_client", "map_indexed"]
+__all__ = ["close_client", "connect", "make_client", "map_indexed", "run_tasks"]
 
 
 def _check_workers(workers) -> None:
@@ -175,3 +175,24 @@ def map_indexed(client, fn, items, *, name: str = "task", progress=None, **kwarg
         client.cancel(futures)
         raise
     return results
+
+
+def run_tasks(
+    fn, items, *, scheduler=None, workers=None, client=None, name="task", progress=None
+) -> list:
+    """``[fn(*item) for item in items]``: here one after the other, or one task each on dask.
+
+    Where they run is :func:`connect`'s choice (``client``, ``scheduler``, ``workers``);
+    in this process with none of them. The results come back in the order of ``items``
+    either way, and ``progress(index, result, done, total)`` is called as each finishes.
+    """
+    items = [tuple(item) for item in items]
+    with connect(scheduler, workers, client) as dask_client:
+        if dask_client is not None:
+            return map_indexed(dask_client, fn, items, name=name, progress=progress)
+        results = []
+        for i, item in enumerate(items):
+            results.append(fn(*item))
+            if progress is not None:
+                progress(i, results[-1], i + 1, len(items))
+        return results

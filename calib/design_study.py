@@ -139,7 +139,7 @@ def study(
     from pathlib import Path
 
     from ..jsonout import dumps
-    from .cluster import connect, map_indexed
+    from .cluster import run_tasks
     from .design import design
     from .design_candidates import default_candidates_path, load_candidates
     from .fit import calibrate, load_run, save_run
@@ -187,14 +187,9 @@ def study(
             f"{result['verdict']}"
         )
 
-    results = []
-    with connect(scheduler, workers) as client:
-        if client is None:
-            for i, item in enumerate(items):
-                results.append(replicate(*item))
-                done(i, results[-1], i + 1, len(items))
-        else:
-            results = map_indexed(client, replicate, items, name="design-study", progress=done)
+    results = run_tasks(
+        replicate, items, scheduler=scheduler, workers=workers, name="design-study", progress=done
+    )
     rates = {}
     for arm in ("best", "seed"):
         for truth in ("load", "displacement"):

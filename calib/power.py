@@ -202,7 +202,7 @@ def run(
 ) -> dict:
     """Run (or resume) the power study at ``config.design``; see :func:`summarize`."""
     from ..atomic import atomic_path
-    from .cluster import connect, map_indexed
+    from .cluster import run_tasks
 
     t0 = time.perf_counter()
     todo = pending(out, config, laws)
@@ -225,18 +225,15 @@ def run(
                     f"{'' if res['loo_reliable'] else ' (PSIS-LOO unreliable)'}"
                 )
 
-    with connect(scheduler, workers, client) as dask_client:
-        if dask_client is None:
-            for law, rep in todo:
-                finish(replicate(law, rep, config))
-        else:
-            map_indexed(
-                dask_client,
-                replicate,
-                [(law, rep, config) for law, rep in todo],
-                name="power",
-                progress=lambda i, res, n_done, n_total: finish(res),
-            )
+    run_tasks(
+        replicate,
+        [(law, rep, config) for law, rep in todo],
+        scheduler=scheduler,
+        workers=workers,
+        client=client,
+        name="power",
+        progress=lambda i, res, n_done, n_total: finish(res),
+    )
     if out is not None:
         results = [
             r

@@ -347,7 +347,7 @@ def run(
         :func:`summarize` of every saved (or, without ``out``, finished) replication,
         with ``failed`` (the errors of this run) and ``wall_s``.
     """
-    from .cluster import connect, map_indexed
+    from .cluster import run_tasks
 
     cases = tuple(cases)
     t0 = time.perf_counter()
@@ -372,18 +372,15 @@ def run(
                 )
                 progress(f"[{n}/{total}] {what} rep {res['rep']}: {res['wall_s']:.1f} s, {bits}")
 
-    with connect(scheduler, workers, client) as dask_client:
-        if dask_client is None:
-            for case, rep in todo:
-                finish(replicate(case, rep, config))
-        else:
-            map_indexed(
-                dask_client,
-                replicate,
-                [(case, rep, config) for case, rep in todo],
-                name="study",
-                progress=lambda i, res, n_done, n_total: finish(res),
-            )
+    run_tasks(
+        replicate,
+        [(case, rep, config) for case, rep in todo],
+        scheduler=scheduler,
+        workers=workers,
+        client=client,
+        name="study",
+        progress=lambda i, res, n_done, n_total: finish(res),
+    )
     results = load_results(out, cases, config) if out is not None else done
     summary = summarize(results, cases, config)
     summary["failed"] = [{k: r[k] for k in ("case", "rep", "error")} for r in failed]

@@ -50,6 +50,28 @@ def test_map_indexed_raises_a_task_error(threads_client):
         cluster.map_indexed(threads_client, _fails, [(i,) for i in range(3)])
 
 
+def test_run_tasks_gives_the_same_results_here_and_on_a_client(threads_client):
+    here_seen, there_seen = [], []
+    here = cluster.run_tasks(
+        _slow_square, [(i, 0.0) for i in range(4)], progress=lambda *a: here_seen.append(a[2:])
+    )
+    there = cluster.run_tasks(
+        _slow_square,
+        [(i, 0.01) for i in range(4)],
+        client=threads_client,
+        progress=lambda *a: there_seen.append(a[2:]),
+    )
+    assert [r[0] for r in here] == [r[0] for r in there] == [0, 1, 4, 9]
+    assert {r[1] for r in here} == {threading.current_thread().name}  # in this thread
+    assert threading.current_thread().name not in {r[1] for r in there}
+    assert here_seen == there_seen == [(1, 4), (2, 4), (3, 4), (4, 4)]
+
+
+def test_run_tasks_raises_a_task_error_here():
+    with pytest.raises(RuntimeError, match="replication 1 broke"):
+        cluster.run_tasks(_fails, [(i,) for i in range(3)])
+
+
 def test_connect_runs_in_process_unless_asked(monkeypatch):
     made = []
     monkeypatch.setattr(cluster, "make_client", lambda s=None, w=None: made.append((s, w)) or "c")
