@@ -106,6 +106,7 @@ def replicate(truth, draw, arm, candidate, run_path, seed, fit_kwargs) -> dict:
         "truth": truth,
         "arm": arm,
         "draw": int(draw),
+        "seed": int(seed),
         "collapse_step": int(out["k"][0]),
         "steps": int(candidate.steps()["load"].size),
         "verdict": _verdict(comparison, truth),
@@ -157,6 +158,11 @@ def study(
         ds = load_default()
         runs = {}
         for law in ("load", "displacement"):
+            saved = folder / f"run_{law}.nc"
+            if saved.exists() and _same_config(folder, seed, fit_kwargs):
+                say(f"reusing {saved}")  # a study resumed in its folder
+                runs[law] = str(saved)
+                continue
             say(f"fitting the bundled data under the {law} law")
             tree = calibrate(
                 ds, Settings(collapse_law=law), seed=seed, progress=False, **fit_kwargs
@@ -176,20 +182,28 @@ def study(
             draw = int(rng.integers(post.sizes["chain"] * post.sizes["draw"]))
             for arm, cand in (("best", best), ("seed", SEED_CANDIDATE)):
                 items.append((truth, draw, arm, cand, runs[truth], seed + 1 + r, fit_kwargs))
-    log = folder / "design_study_results.jsonl"  # each result as it comes: a partial study
-    log.write_text("")
+    # each result as it comes, so a stopped study resumes: a replication's draw and seed
+    # depend only on its index, so the results kept are those the same call would make
+    config = {"seed": seed, "sampler": fit_kwargs, "runs": runs, "best": best.label()}
+    log = folder / "design_study_results.jsonl"
+    kept = _kept_results(folder, config, log, say)
+    todo = [it for it in items if _key(it) not in kept]
+    if kept:
+        say(f"resuming: {len(items) - len(todo)} of {len(items)} replications already done")
 
     def done(i, result, n_done, total):
         with log.open("a") as fh:
             fh.write(dumps(result, indent=None) + "\n")
+        kept[(result["seed"], result["truth"], result["arm"])] = result
         say(
             f"replication {n_done}/{total} ({result['truth']}, {result['arm']}): "
             f"{result['verdict']}"
         )
 
-    results = run_tasks(
-        replicate, items, scheduler=scheduler, workers=workers, name="design-study", progress=done
+    run_tasks(
+        replicate, todo, scheduler=scheduler, workers=workers, name="design-study", progress=done
     )
+    results = [kept[_key(it)] for it in items]
     rates = {}
     for arm in ("best", "seed"):
         for truth in ("load", "displacement"):
@@ -204,6 +218,53 @@ def study(
         "rates": rates,
         "results": results,
     }
+
+
+def _key(item) -> tuple:
+    truth, _draw, arm, _cand, _run, seed, _kw = item
+    return (seed, truth, arm)
+
+
+def _same_config(folder, seed, fit_kwargs) -> bool:
+    import json
+
+    path = folder / "design_study_config.json"
+    if not path.exists():
+        return False
+    saved = json.loads(path.read_text())
+    return saved.get("seed") == seed and saved.get("sampler") == fit_kwargs
+
+
+def _kept_results(folder, config: dict, log, say) -> dict:
+    """The results of an earlier call with the same configuration in ``folder``; else none.
+
+    A folder holding another configuration's results is refused (nothing is deleted).
+    """
+    import json
+    from pathlib import Path
+
+    from ..atomic import atomic_path
+
+    path = folder / "design_study_config.json"
+    if path.exists() and log.exists() and log.stat().st_size:
+        saved = json.loads(path.read_text())
+        if saved != json.loads(json.dumps(config)):
+            raise ValueError(
+                f"{folder} holds a design study of another configuration ({saved}); "
+                "give another output folder"
+            )
+        kept = {}
+        for line in log.read_text().splitlines():
+            try:
+                r = json.loads(line)
+                kept[(r["seed"], r["truth"], r["arm"])] = r
+            except (json.JSONDecodeError, KeyError):  # a line cut off by a stop
+                say(f"ignoring a partial line of {log}")
+        return kept
+    with atomic_path(path) as tmp:
+        Path(tmp).write_text(json.dumps(config, indent=1))
+    log.write_text("")
+    return {}
 
 
 def _rate(rs: list) -> dict:

@@ -338,3 +338,43 @@ def test_study_rates_count_and_refuse_no_replications():
     assert r["rate"] == 0.5 and r["se"] == pytest.approx(0.25)  # sqrt(0.5 * 0.5 / 4)
     with pytest.raises(ValueError, match="replications must be an integer >= 1"):
         study(0)
+
+
+def test_study_resumes_in_its_folder_and_refuses_another_configuration(tmp_path, monkeypatch):
+    """A stopped study keeps what it finished; a rerun does only the rest, with the same draws."""
+    import types
+
+    from evertcal.calib import design as design_mod
+    from evertcal.calib import design_study, fit
+
+    post = types.SimpleNamespace(sizes={"chain": 2, "draw": 50})
+    monkeypatch.setattr(fit, "load_run", lambda path: {"posterior": post})
+    monkeypatch.setattr(
+        design_mod, "design", lambda runs, cands, seed: {"candidates": [{"index": 0}]}
+    )
+    calls = []
+
+    def fake_replicate(truth, draw, arm, candidate, run_path, seed, fit_kwargs):
+        calls.append((seed, truth, arm, draw))
+        if len(calls) == 5 and stop["now"]:
+            raise KeyboardInterrupt  # stopped during the fifth replication
+        return {"truth": truth, "arm": arm, "draw": draw, "seed": seed, "verdict": "right"}
+
+    monkeypatch.setattr(design_study, "replicate", fake_replicate)
+    runs = {"load": "a.nc", "displacement": "b.nc"}
+    kw = {"runs": runs, "candidates": [design_study.SEED_CANDIDATE], "out_dir": tmp_path}
+    stop = {"now": True}
+    with pytest.raises(KeyboardInterrupt):
+        design_study.study(3, **kw)
+    first = list(calls)
+    assert len(first) == 5
+    stop["now"] = False
+    calls.clear()
+    result = design_study.study(3, **kw)
+    assert len(calls) == 12 - 4  # only the unfinished ones, the fifth again
+    assert calls[0] == first[4]  # same seed, truth, arm and draw as before the stop
+    assert result["rates"]["best"]["n"] == result["rates"]["seed"]["n"] == 6
+    calls.clear()
+    assert design_study.study(3, **kw)["rates"]["best"]["n"] == 6 and not calls
+    with pytest.raises(ValueError, match="another configuration"):
+        design_study.study(3, **kw, seed=5)
