@@ -1,9 +1,10 @@
 """Design allowables: the load, length or pressure at which P(collapse) = alpha.
 
 Per posterior draw the solution is closed form (load law) or a bisection in
-xi_L (displacement law); the posterior predictive allowable, where the
-draw-averaged collapse probability equals alpha, is found by a vectorised
-bisection in log x between the smallest and the largest per-draw solution.
+xi_L (displacement law; for a run fitted with self-weight, a bisection in the
+unknown itself, the deflection measured from the sagging tube); the posterior
+predictive allowable, where the draw-averaged collapse probability equals alpha,
+is found by a vectorised bisection in log x between the smallest and the largest per-draw solution.
 
 Numpy only; never imports PyMC.
 """
@@ -14,7 +15,7 @@ import numpy as np
 import xarray as xr
 from scipy.special import ndtri
 
-from ..forward import deflection_factor, load_from_tip_deflection
+from ..forward import deflection_factor, load_from_tip_deflection, tip_deflection
 from .draws import STATS, posterior_parameters, quantiles
 from .prediction import evaluate
 from .ranges import CONDITIONS, UNITS, check_pairs, condition_arrays, extrapolation
@@ -70,6 +71,66 @@ def _bisect_xi(fun, target, lo, hi, iterations=64):
     return lo
 
 
+def _weighted_threshold(solve_for, ystar, Q, L, ps, R, t, E, w, law, s):
+    """Each draw's solution of y(Q, w) - y(0, w) = y* at pressure p s, with self-weight w.
+
+    The deflection measured from the sagging tube (:func:`evertcal.forward.tip_deflection`)
+    rises with Q and with L and falls with p, and is +inf where the root moment
+    Q L + w L^2 / 2 reaches pi p s R^3 (the hinge), so a geometric bisection between
+    0 and that end finds the one root. The pressure is bracketed above by twice the
+    hinge pressure, where the root moment is pi p s R^3 / 2 and neither state wrinkles:
+    there the deflection is the classical Q L^3 / (3 pi E t R^3), independent of p, so a
+    threshold at or below it is reached at any pressure (+inf). A tube that its weight
+    alone brings to the hinge has allowable load 0.
+    """
+    parts = {"Q": Q, "L": L, "ps": ps, "R": R, "t": t, "E": E, "ystar": ystar}
+    shape = np.broadcast_shapes(*(v.shape for v in parts.values() if v is not None))
+    flat = {k: None if v is None else np.broadcast_to(v, shape).ravel() for k, v in parts.items()}
+    g = {k: v for k, v in flat.items() if k not in ("Q", "L", "ps")}
+
+    def ratio(q, length, pressure, live):  # y(Q, w) - y(0, w) over y*, at the live rows
+        y = tip_deflection(
+            q, length, pressure, g["R"][live], g["t"][live], g["E"][live],
+            law=law, weight_per_length=w,
+        )  # fmt: skip
+        return y / g["ystar"][live]
+
+    every = np.ones(int(np.prod(shape)), dtype=bool)
+    if solve_for == "load":
+        L, ps = flat["L"], flat["ps"]
+        hi = (np.pi * ps * g["R"] ** 3 - 0.5 * w * L * L) / L  # the hinge's load
+        out = np.zeros_like(hi)
+        ok = hi > 0.0
+        out[ok] = _bisect(
+            lambda q, live: ratio(q, L[ok][live], ps[ok][live], np.flatnonzero(ok)[live]),
+            hi[ok] * 1e-12, hi[ok], increasing=True, target=1.0,
+        )  # fmt: skip
+        return out.reshape(shape)
+    if solve_for == "length":
+        Q, ps = flat["Q"], flat["ps"]
+        c = np.pi * ps * g["R"] ** 3
+        hi = 2.0 * c / (Q + np.sqrt(Q * Q + 2.0 * w * c))  # root of w L^2 / 2 + Q L = c
+        out = _bisect(
+            lambda x, live: ratio(Q[live], x, ps[live], live),
+            hi * 1e-9, hi, increasing=True, target=1.0,
+        )  # fmt: skip
+        return out.reshape(shape)
+    Q, L = flat["Q"], flat["L"]
+    s_flat = np.broadcast_to(s, shape).ravel()
+    root = Q * L + 0.5 * w * L * L
+    lo = root / (np.pi * g["R"] ** 3)  # the hinge's p s
+    classical = Q * L**3 / (3.0 * np.pi * g["E"] * g["t"] * g["R"] ** 3)
+    out = np.full(every.size, np.inf)
+    ok = classical < g["ystar"]
+    idx = np.flatnonzero(ok)
+    ps = _bisect(
+        lambda x, live: ratio(Q[idx][live], L[idx][live], x, idx[live]),
+        lo[ok], 2.0 * lo[ok], increasing=False, target=1.0,
+    )  # fmt: skip
+    out[ok] = ps / s_flat[ok]  # the gauge pressure: the tube sees p s
+    return out.reshape(shape)
+
+
 def per_draw_allowable(params, solve_for, z, given):
     """Each draw's solution of P_draw = alpha, shape (n, c); +inf where none exists."""
     Q, L, p, R, t = (None if given[k] is None else given[k][None, :] for k in CONDITIONS)
@@ -92,15 +153,14 @@ def per_draw_allowable(params, solve_for, z, given):
         if solve_for == "length":
             return np.pi * p * R**3 * m / Q
         return Q * L / (np.pi * R**3 * m)
-    if params.get("weight_per_length", 0.0) > 0.0:
-        raise ValueError(
-            "allowables under the displacement law are weightless only: the run was "
-            f"fitted with self-weight (w = {params['weight_per_length']!r} N/m for this group)"
-        )
     # displacement law: the typical deflection reaches y* = d exp(collapse_spread z), where a
     # new tube (its own threshold and modulus) collapses with probability alpha
     ystar = (params["displacement_threshold"] * np.exp(params["collapse_spread"] * z))[:, None]
     E = params["modulus"][:, None]
+    w = float(params.get("weight_per_length", 0.0))
+    if w > 0.0:
+        ps = None if p is None else p * s
+        return _weighted_threshold(solve_for, ystar, Q, L, ps, R, t, E, w, law, s)
     if solve_for == "load":
         return load_from_tip_deflection(ystar, L, p * s, R, t, E, law=law)
     if solve_for == "length":

@@ -85,13 +85,67 @@ def test_allowables_put_the_root_moment_with_weight_at_alpha(run, solve_for):
     np.testing.assert_allclose(pr, alpha, rtol=1e-9)
 
 
+@pytest.fixture(scope="module")
+def disp_params():
+    return draws.posterior_parameters(_weighted(hand_run("displacement")), "LDPE", "everted")
+
+
+def _given(solve_for, load=0.1, length=0.357, pressure=10e3):
+    given = {"load": np.array([load]), "length": np.array([length])}
+    given |= {"pressure": np.array([pressure]), "radius": np.array([R]), "thickness": np.array([T])}
+    given[solve_for] = None
+    return given
+
+
+@pytest.mark.parametrize(
+    ("solve_for", "given"),
+    [("load", {}), ("length", {"load": 0.15}), ("pressure", {"load": 0.05})],
+)
+def test_displacement_allowables_with_weight_put_the_measured_deflection_at_the_threshold(
+    disp_params, solve_for, given
+):
+    # y(Q, w) - y(0, w) at pressure p s equals y* = d exp(spread z) at each draw's solution
+    params, z, w = disp_params, stats.norm.ppf(0.05), W["everted"]
+    x = allowables.per_draw_allowable(params, solve_for, z, _given(solve_for, **given))[:, 0]
+    cond = {"load": 0.1, "length": 0.357, "pressure": 10e3} | given | {solve_for: x}
+    assert np.isfinite(x).all() and (x > 0).all()
+    s = params["wrinkle_scale"]
+    y = forward.tip_deflection(
+        cond["load"], cond["length"], cond["pressure"] * s, R, T, params["modulus"],
+        weight_per_length=w,
+    )  # fmt: skip
+    ystar = params["displacement_threshold"] * np.exp(params["collapse_spread"] * z)
+    np.testing.assert_allclose(y, ystar, rtol=1e-9)
+
+
+@pytest.mark.parametrize("solve_for", ["load", "length", "pressure"])
+def test_displacement_allowables_with_a_vanishing_weight_are_the_weightless_ones(
+    disp_params, solve_for
+):
+    # the analytic limit w -> 0: the weightless inverses (closed form in h, or a bisection in xi)
+    z = stats.norm.ppf(0.05)
+    pressure = solve_for == "pressure"  # where the classical deflection is below y*
+    given = _given(solve_for, load=0.05 if pressure else 0.15, length=0.357 if pressure else 0.5)
+    tiny = disp_params | {"weight_per_length": 1e-12}
+    want = allowables.per_draw_allowable(
+        disp_params | {"weight_per_length": 0.0}, solve_for, z, given
+    )
+    got = allowables.per_draw_allowable(tiny, solve_for, z, given)
+    assert np.isfinite(want).all()
+    np.testing.assert_allclose(got, want, rtol=1e-7)
+
+
+def test_displacement_allowables_with_weight_at_the_limits(disp_params):
+    z = stats.norm.ppf(0.05)
+    # a threshold below the classical (unwrinkled) deflection is reached at any pressure
+    p = disp_params | {"displacement_threshold": disp_params["displacement_threshold"] * 1e-3}
+    assert np.isinf(allowables.per_draw_allowable(p, "pressure", z, _given("pressure"))).all()
+    # a tube that its own weight brings to the hinge: allowable load 0
+    heavy = disp_params | {"weight_per_length": 50.0}
+    assert (allowables.per_draw_allowable(heavy, "load", z, _given("load")) == 0.0).all()
+
+
 def test_the_weightless_only_inverses_refuse_a_weighted_run(run):
-    disp = _weighted(hand_run("displacement"))
-    params = draws.posterior_parameters(disp, "LDPE", "everted")
-    given = {"load": None, "length": np.array([0.357]), "pressure": np.array([10e3])}
-    given |= {"radius": np.array([R]), "thickness": np.array([T])}
-    with pytest.raises(ValueError, match="displacement law are weightless only"):
-        allowables.per_draw_allowable(params, "load", -1.6, given)
     with pytest.raises(ValueError, match="contact inverse is weightless only"):
         contact.contact(
             run, 0.02, 0.3, 10e3, material="LDPE", construction="everted", radius=R, thickness=T
@@ -109,3 +163,23 @@ def test_grouped_cross_validation_refuses_a_run_with_physics_options(settings):
     run.attrs["settings"] = json.dumps(run_settings(run).to_dict() | settings)
     with pytest.raises(ValueError, match="cannot be scored by grouped cross-validation yet"):
         heldout_score(run, run["evertcal_data"].to_dataset())
+
+
+@pytest.mark.parametrize(
+    ("solve_for", "given"),
+    [
+        ("load", {"length": 0.357, "pressure": 10e3}),
+        ("length", {"load": 0.1, "pressure": 10e3}),
+        ("pressure", {"load": 0.05, "length": 0.357}),
+    ],
+)
+def test_a_weighted_displacement_runs_allowable_has_predictive_probability_alpha(solve_for, given):
+    # the posterior predictive allowable: the draw-averaged P(collapse) of a new weighted tube,
+    # evaluated by the forward prediction (not by the inverse), is alpha there
+    run = _weighted(hand_run("displacement"))
+    a = allowables.allowable(run, "LDPE", "everted", solve_for, radius=R, thickness=T, **given)
+    x = float(a[solve_for].values[0, 0])
+    cond = given | {solve_for: x}
+    params = draws.posterior_parameters(run, "LDPE", "everted")
+    prob, _ = prediction.evaluate(params, cond["load"], cond["length"], cond["pressure"], R, T)
+    assert prob.mean() == pytest.approx(0.05, rel=1e-6)
