@@ -4,7 +4,8 @@ Per posterior draw the solution is closed form (load law) or a bisection in
 xi_L (displacement law; for a run fitted with self-weight, a bisection in the
 unknown itself, the deflection measured from the sagging tube); the posterior
 predictive allowable, where the draw-averaged collapse probability equals alpha,
-is found by a vectorised bisection in log x between the smallest and the largest per-draw solution.
+is found by a vectorised bisection in log x between the smallest and the largest
+per-draw solution.
 
 Numpy only; never imports PyMC.
 """
