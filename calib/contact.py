@@ -38,6 +38,17 @@ and the tip pose follow from the calibrated model, one posterior draw at a time:
      at its collapse condition: f pi p R^3 / L (load law) or Q(min(d_c, d_max))
      (displacement law). At the hinge that is ``forward.collapse_load(L, p s, R)``.
 
+Self-weight. A run fitted with it (``Settings.self_weight = "data"``) gives the
+tube its group's weight w (:func:`evertcal.calib.draws.group_weight`). The
+obstacle then displaces the tip in the direction of gravity, and d is measured
+from the tube's unloaded, sagging state, as the data are: Q(d) solves
+y(Q, w) - y(0, w) = d (``forward.load_from_tip_deflection(..., weight_per_length=w)``),
+the profile, slope and pose are the forward model's from that state, the load law
+buckles the tube when the root moment Q L + w L^2 / 2 reaches f pi p R^3 (so it
+carries (f pi p R^3 - w L^2 / 2) / L), and the hinge is at Q L + w L^2 / 2 =
+pi p s R^3. A buckled tube's displacement from its sagging state is the seed's
+straight line d (1 - x / L): a rigid rotation about the root hinge.
+
 The draws of one call share the tube (step 1) across all displacements, so a
 vector of displacements reads as one tube pushed to several displacements; the
 noise of step 2 is independent per displacement.
@@ -58,6 +69,7 @@ from ..forward import (
     deflection_profile,
     load_from_tip_deflection,
     max_tip_deflection,
+    tip_deflection,
     tip_pose,
     tip_slope,
 )
@@ -247,11 +259,6 @@ def _setup(run, post, material, construction, specimen, max_draws, seed, sigma_u
     from the same setup draws the same noise as :func:`contact` with that seed.
     """
     params = posterior_parameters(run, material, construction, max_draws=max_draws, seed=seed)
-    if params["weight_per_length"] > 0.0:
-        raise ValueError(
-            "the contact inverse is weightless only: the run was fitted with self-weight "
-            f"(w = {params['weight_per_length']!r} N/m for {material} {construction})"
-        )
     index = _draw_index(post.sizes["chain"] * post.sizes["draw"], max_draws, seed)
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
     tube = _tube(params, post, index, specimen, rng)
@@ -266,6 +273,7 @@ def _setup(run, post, material, construction, specimen, max_draws, seed, sigma_u
 
     return {
         "law": params["law"],
+        "weight": float(params["weight_per_length"]),
         "collapse_law": params["collapse_law"],
         "tube": tube,
         "n": n,
@@ -273,6 +281,20 @@ def _setup(run, post, material, construction, specimen, max_draws, seed, sigma_u
         "noise_source": noise_source,
         "rng": fresh,
     }
+
+
+def _max_deflection(L, ps, R, t, E, law, w, q_hinge):
+    """The deflection at the hinge: ``forward.max_tip_deflection``, or with weight its limit.
+
+    With self-weight, y(Q, w) - y(0, w) as the load approaches the hinge's q_hinge; it is
+    +inf under eq. 1 either way, finite under the printed eqs. 8-9.
+    """
+    if w == 0.0:
+        return max_tip_deflection(L, ps, t, E, law=law)
+    if law == "comer":
+        return np.full(np.broadcast(ps, E).shape, np.inf)
+    near = q_hinge * (1.0 - 1e-12)
+    return tip_deflection(near, L, ps, R, t, E, law=law, weight_per_length=w)
 
 
 def _compute(state, rng, d, x, L, p, R, t, shape=True) -> dict:
@@ -292,19 +314,23 @@ def _compute(state, rng, d, x, L, p, R, t, shape=True) -> dict:
     E, s = tube["modulus"], tube["wrinkle_scale"]
     ps = p * s  # the deflection law's pressure, per draw
     beam = (L, ps, R, t, E)
-    q_free = load_from_tip_deflection(d_true, *beam, law=law)  # (k, n)
-    d_max = max_tip_deflection(L, ps, t, E, law=law)  # the hinge; inf under eq. 1
+    w = state["weight"]
+    wkw = {"law": law, "weight_per_length": w}  # with w > 0: from the unloaded, sagging tube
+    sag = 0.5 * w * L * L  # the weight's root moment
+    q_free = load_from_tip_deflection(d_true, *beam, **wkw)  # (k, n)
+    q_hinge = np.maximum((np.pi * ps * R**3 - sag) / L, 0.0)  # root moment at pi p s R^3
+    d_max = _max_deflection(L, ps, R, t, E, law, w, q_hinge)  # the hinge; inf under eq. 1
     # at the hinge (or where the inverse saturates at its load, under eqs. 8-9)
-    hinge = (d_true >= d_max) | (q_free >= np.pi * ps * R**3 / L)
-    if collapse_law == "load":
-        q_collapse = tube["collapse_factor"] * (np.pi * p * R**3 / L)
+    hinge = (d_true >= d_max) | (q_free >= q_hinge)
+    if collapse_law == "load":  # the root moment Q L + w L^2 / 2 reaches f pi p R^3
+        q_collapse = np.maximum(tube["collapse_factor"] * (np.pi * p * R**3) - sag, 0.0) / L
         buckled = hinge | (q_free >= q_collapse)
     elif collapse_law == "displacement":
         d_c = np.minimum(tube["threshold"], d_max)
-        q_collapse = load_from_tip_deflection(d_c, *beam, law=law)
+        q_collapse = load_from_tip_deflection(d_c, *beam, **wkw)
         buckled = hinge | (d_true >= d_c)
     else:  # a run without collapse observations: only the deflection law's own hinge
-        q_collapse = np.pi * ps * R**3 / L
+        q_collapse = q_hinge
         buckled = hinge
     q_collapse = np.broadcast_to(q_collapse, q_free.shape)
     load = np.where(buckled, q_collapse, q_free)
@@ -322,10 +348,10 @@ def _compute(state, rng, d, x, L, p, R, t, shape=True) -> dict:
         hb = (L, ps[n_i], R, t, E[n_i])
         qh = q_free[held]
         profile[held] = deflection_profile(
-            x, qh[:, None], L, hb[1][:, None], R, t, hb[4][:, None], law=law
+            x, qh[:, None], L, hb[1][:, None], R, t, hb[4][:, None], **wkw
         )
-        slope[held] = tip_slope(qh, *hb, law=law)
-        pose = tip_pose(qh, *hb, law=law)
+        slope[held] = tip_slope(qh, *hb, **wkw)
+        pose = tip_pose(qh, *hb, **wkw)
         tip_y[held] = pose[:, 1, 2]
         theta[held] = np.arctan2(pose[:, 1, 0], pose[:, 0, 0])
     return {

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.polynomial import chebyshev
 
 from . import universal as _universal_module
-from ._validate import as_float, check_law, positive
+from ._validate import as_float, check_law, nonnegative, positive
 from .universal import (
     NPIECES,
     PC,
@@ -128,7 +128,7 @@ def xi_from_deflection_factor(F, law: str = "comer") -> np.ndarray:
 
 
 def load_from_tip_deflection(
-    deflection, length, pressure, radius, thickness, modulus, *, law="comer"
+    deflection, length, pressure, radius, thickness, modulus, *, law="comer", weight_per_length=0.0
 ) -> np.ndarray:
     """Tip load Q that gives the tip deflection ``deflection``, in N.
 
@@ -140,14 +140,20 @@ def load_from_tip_deflection(
     length, pressure, radius, thickness, modulus : array_like of float
         L in m, gauge p in Pa, R in m, t in m, effective E in Pa; all > 0.
     law : {"comer", "seed-eq8"}
+    weight_per_length : array_like of float
+        Self-weight w in N/m (w >= 0, finite; default 0). With w > 0 the
+        deflection is measured from the unloaded, sagging tube, y(Q, w) - y(0, w)
+        as :func:`evertcal.forward.tip_deflection` gives it, and must be >= 0.
 
     Returns
     -------
     numpy.ndarray of float64
         Q in N, with |Q| < Q_max = pi p R^3 / L for every finite deflection
-        under eq. 1. Under the printed eqs. 8–9, a deflection at or beyond the
-        collapse deflection returns Q_max: the tube has buckled and carries the
-        collapse moment as a hinge. An infinite deflection returns Q_max.
+        under eq. 1 (with weight, Q L + w L^2 / 2 < pi p R^3; 0 for a tube that
+        its weight alone brings to the hinge). Under the printed eqs. 8–9, a
+        deflection at or beyond the collapse deflection returns Q_max: the tube
+        has buckled and carries the collapse moment as a hinge. An infinite
+        deflection returns Q_max.
 
     Notes
     -----
@@ -170,6 +176,9 @@ def load_from_tip_deflection(
     R = positive("radius", radius, "m")
     t = positive("thickness", thickness, "m")
     E = positive("modulus", modulus, "Pa")
+    w = nonnegative("weight_per_length", weight_per_length, "N/m")
+    if np.any(w > 0.0):
+        return _weighted_inverse(y, L, p, R, t, E, law, w)
     kernels = _universal_module._numba  # None when numba is absent or disabled
     if kernels is not None:
         onset, collapse, (_, r1), (w0, w1), f_split = _tables(law)
@@ -178,3 +187,49 @@ def load_from_tip_deflection(
         F = np.where(np.isinf(y), y, 3.0 * np.pi * (E / p) * t * (y / L) / L)
     xi = xi_from_deflection_factor(F, law)
     return xi * (p / L) * R**3
+
+
+_BISECTIONS = 64  # each halves the bracket: 2^-64 of the wrinkled range of loads
+
+
+def _weighted_inverse(y, L, p, R, t, E, law, w):
+    """Q with y(Q, w) - y(0, w) = y, by bisection between bounds that hold the root.
+
+    Where the loaded root moment Q L + w L^2 / 2 stays below the wrinkling moment
+    pi p R^3 / 2, neither state wrinkles and the deflection is the classical
+    Q L^3 / (3 pi E t R^3): the linear load Q0 is the answer. Wrinkling only adds
+    compliance, so otherwise the root lies between the load that starts wrinkling,
+    Q_w = (pi p R^3 / 2 - w L^2 / 2) / L (or 0), and min(Q0, Q_h), with the hinge's
+    Q_h = (pi p R^3 - w L^2 / 2) / L, where the deflection is +inf under eq. 1. The
+    deflection rises with Q, so bisection keeps the root bracketed.
+    """
+    from .deflection import tip_deflection
+
+    y, L, p, R, t, E, w = np.broadcast_arrays(y, L, p, R, t, E, w)
+    if (y < 0.0).any():
+        bad = float(y[y < 0.0].flat[0])
+        raise ValueError(
+            f"deflection must be >= 0 with weight_per_length > 0 (a load against gravity is "
+            f"not modelled), got {bad!r} m"
+        )
+    m_c = np.pi * p * R**3  # the hinge's root moment
+    sag = 0.5 * w * L * L
+    q_h = np.maximum((m_c - sag) / L, 0.0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        q0 = y * 3.0 * np.pi * E * t * R**3 / L**3
+    linear = q0 * L + sag <= 0.5 * m_c
+    lo = np.maximum((0.5 * m_c - sag) / L, 0.0)
+    hi = np.minimum(np.where(np.isfinite(q0), q0, np.inf), q_h)
+    solve = ~linear & (hi > lo)
+    out = np.where(linear, q0, hi)  # hi: the hinge's load for an infinite deflection
+    if solve.any():
+        a, b = lo[solve], hi[solve]
+        args = (L[solve], p[solve], R[solve], t[solve], E[solve])
+        target, ws = y[solve], w[solve]
+        for _ in range(_BISECTIONS):
+            mid = 0.5 * (a + b)
+            above = tip_deflection(mid, *args, law=law, weight_per_length=ws) > target
+            b = np.where(above, mid, b)
+            a = np.where(above, a, mid)
+        out[solve] = 0.5 * (a + b)
+    return np.where(y == 0.0, 0.0, out)

@@ -145,11 +145,50 @@ def test_displacement_allowables_with_weight_at_the_limits(disp_params):
     assert (allowables.per_draw_allowable(heavy, "load", z, _given("load")) == 0.0).all()
 
 
-def test_the_weightless_only_inverses_refuse_a_weighted_run(run):
-    with pytest.raises(ValueError, match="contact inverse is weightless only"):
-        contact.contact(
-            run, 0.02, 0.3, 10e3, material="LDPE", construction="everted", radius=R, thickness=T
-        )
+def _typical_contact(run, d, length=0.357, pressure=10e3):
+    return contact.contact(
+        run, d, length, pressure, material="LDPE", construction="everted", radius=R,
+        thickness=T, specimen="typical", noise=0.0, positions=[0.0, 0.1, 0.2],
+    )  # fmt: skip
+
+
+def test_contact_with_weight_inverts_the_deflection_from_the_sagging_tube(run):
+    # a held tube: the force on the obstacle is the load whose deflection, measured from the
+    # tube's unloaded sagging state, is the imposed displacement (the forward model's own)
+    d = np.array([0.005, 0.015, 0.025])
+    out = _typical_contact(run, d)
+    params = draws.posterior_parameters(run, "LDPE", "everted")
+    s = _smoothmax1(params["collapse_factor"])
+    assert (out["buckled_probability"].sel(stat="mean").values == 0.0).all()
+    q = forward.load_from_tip_deflection(
+        d[:, None], 0.357, 10e3 * s, R, T, params["modulus"], weight_per_length=W["everted"]
+    )
+    np.testing.assert_allclose(out["load"].sel(stat="mean").values, q.mean(axis=1), rtol=1e-10)
+    y = forward.tip_deflection(
+        q, 0.357, 10e3 * s, R, T, params["modulus"], weight_per_length=W["everted"]
+    )
+    np.testing.assert_allclose(y, np.broadcast_to(d[:, None], y.shape), rtol=1e-10)
+    # below wrinkling the weight only adds a sag (superposition): the weightless load; once the
+    # root wrinkles (the largest d) the sag's moment softens the tube and less load is needed
+    light = _typical_contact(_weighted(hand_run("load"), option="off"), d)
+    ratio = light["load"].values[:, 0] / out["load"].values[:, 0]
+    np.testing.assert_allclose(ratio[:2], 1.0, rtol=1e-10)
+    assert ratio[2] > 1.01
+    # the profile at the tip is the imposed displacement, from the sagging tube
+    tip = out["profile"].sel(stat="mean").values[:, 0]
+    np.testing.assert_allclose(tip, d, rtol=1e-9)
+
+
+def test_contact_with_weight_buckles_where_the_root_moment_reaches_the_collapse_moment(run):
+    # load law: buckled once Q L + w L^2 / 2 >= f pi p R^3; it then carries the collapse load
+    params = draws.posterior_parameters(run, "LDPE", "everted")
+    f, w, L, p = params["collapse_factor"], W["everted"], 0.357, 10e3
+    q_c = (f * np.pi * p * R**3 - w * L * L / 2) / L
+    s = _smoothmax1(f)
+    d_c = forward.tip_deflection(q_c, L, p * s, R, T, params["modulus"], weight_per_length=w)
+    out = _typical_contact(run, np.array([0.98 * d_c.min(), 1.02 * d_c.max()]))
+    assert out["buckled_probability"].sel(stat="mean").values.tolist() == [0.0, 1.0]
+    assert float(out["load"].sel(stat="mean")[1]) == pytest.approx(q_c.mean(), rel=1e-12)
 
 
 @pytest.mark.parametrize(

@@ -159,3 +159,51 @@ def test_round_trip_dense_across_the_table_split(law, numba_path, monkeypatch):
     y = forward.tip_deflection(q, L, p, R, t, E, law=law)
     back = forward.load_from_tip_deflection(y, L, p, R, t, E, law=law)
     assert np.max(np.abs(back / q - 1)) < 1e-10
+
+
+W = 0.07  # N/m: an everted LDPE tube with its tail (two layers of 50.8 um)
+Q_HINGE_W = (math.pi * P * R**3 - W * L * L / 2) / L  # root moment Q L + w L^2 / 2 at the hinge
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_weighted_round_trip_load_deflection_load(law):
+    # from far below wrinkling (the classical, linear regime) to 1e-10 below the hinge
+    q = (
+        np.unique(
+            np.concatenate([np.logspace(-6, 0, 200, endpoint=False), 1 - np.logspace(-1, -10, 60)])
+        )
+        * Q_HINGE_W
+    )
+    y = tip_deflection(q, *ARGS, law=law, weight_per_length=W)
+    back = load_from_tip_deflection(y, *ARGS, law=law, weight_per_length=W)
+    rel = np.abs(back / q - 1)
+    assert rel.max() <= ROUND_TRIP, f"worst at Q / Q_h = {q[np.argmax(rel)] / Q_HINGE_W!r}"
+    assert np.all(back < Q_HINGE_W)
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_weighted_inverse_tends_to_the_weightless_one(law):
+    # the analytic limit w -> 0: the tabulated weightless inverse
+    y = tip_deflection(_load_grid()[::10][:-20], *ARGS, law=law)
+    want = load_from_tip_deflection(y, *ARGS, law=law)
+    got = load_from_tip_deflection(y, *ARGS, law=law, weight_per_length=1e-12)
+    np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+def test_weighted_inverse_at_its_ends():
+    w = np.array([W, W, 50.0])  # 50 N/m: the weight alone brings the tube to its hinge
+    got = load_from_tip_deflection(np.array([0.0, np.inf, 0.01]), *ARGS, weight_per_length=w)
+    assert got[0] == 0.0 and got[2] == 0.0
+    assert got[1] == pytest.approx(Q_HINGE_W, rel=1e-14)
+    # below wrinkling of the loaded state both states are unwrinkled: Q = 3 pi E t R^3 y / L^3
+    y = 1e-3
+    assert load_from_tip_deflection(y, *ARGS, weight_per_length=W) == pytest.approx(
+        3 * math.pi * E * T * R**3 * y / L**3, rel=1e-14
+    )
+
+
+def test_weighted_inverse_refuses_an_upward_deflection():
+    with pytest.raises(ValueError, match=r"deflection must be >= 0 with weight_per_length > 0"):
+        load_from_tip_deflection(-0.01, *ARGS, weight_per_length=W)
+    with pytest.raises(ValueError, match=r"weight_per_length must be"):
+        load_from_tip_deflection(0.01, *ARGS, weight_per_length=-1.0)
