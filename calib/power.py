@@ -29,8 +29,14 @@ are for the everted groups, where the two laws differ. Each replication also
 records whether PSIS-LOO was reliable for both runs (Pareto k below ArviZ's
 threshold, :func:`evertcal.calib.crossval.loo_reliability`): where it is not,
 the verdict rests on a broken approximation, and the fraction of such datasets
-is part of the result. Exact grouped refits (``compare --cv``) would cost K
-more fits per dataset and are not run here.
+is part of the result.
+
+With ``PowerConfig.cv`` ``"kfold:K"`` or ``"specimen"`` (``evertcal study power
+--cv kfold:5``) the comparison is instead the exact grouped refits of ``evertcal
+compare --cv`` (:func:`evertcal.calib.crossval.compare_cv`: each fold's tubes
+scored as new tubes of their group after a refit without them), with the same
+two-standard-error rule on the total and per everted group; the two full fits
+and their PSIS-LOO are then not made. K refits per law and dataset.
 
 Replications are saved as in :mod:`.study` (one JSON file each, atomically;
 a rerun resumes).
@@ -67,6 +73,7 @@ class PowerConfig:
     chains: int = 2
     n_specimens: int = 3
     design: str = "seed"
+    cv: str = "loo"
 
     def __post_init__(self):
         for name in ("reps", "draws", "chains", "n_specimens"):
@@ -77,6 +84,11 @@ class PowerConfig:
             raise ValueError(f"tune must be an integer >= 0, got {self.tune!r}")
         if self.design not in DESIGNS:
             raise ValueError(f"design must be one of {DESIGNS}, got {self.design!r}")
+        if self.cv != "loo":
+            from .crossval import parse_cv
+
+            if parse_cv(self.cv)[0] == "auto":
+                raise ValueError("cv must be 'loo', 'specimen' or 'kfold:K', got 'auto'")
 
     def fit_key(self) -> dict:
         """What a saved replication must share with this study to be reused."""
@@ -107,6 +119,8 @@ def replicate(law: str, rep: int, config: PowerConfig) -> dict:
         frame, _ = generate(world, seed=(config.seed, rep, COLLAPSE_LAWS.index(law)))
         ds = load(frame)
         fit_seed = int(np.random.default_rng([config.seed, rep, 13]).integers(2**31 - 1))
+        if config.cv != "loo":
+            return _by_refits(law, rep, config, ds, fit_seed, len(frame), t0)
         runs = {
             name: calibrate(
                 ds,
@@ -162,6 +176,49 @@ def replicate(law: str, rep: int, config: PowerConfig) -> dict:
         }
 
 
+def _by_refits(law, rep, config, ds, fit_seed, n_rows, t0) -> dict:
+    """One replication compared by exact grouped refits (:func:`.crossval.compare_cv`)."""
+    from .crossval import compare_cv
+
+    settings = {name: Settings(collapse_law=name) for name in COLLAPSE_LAWS}
+    table = compare_cv(
+        settings,
+        ds,
+        cv=config.cv,
+        draws=config.draws,
+        tune=config.tune,
+        chains=config.chains,
+        seed=fit_seed,
+    )
+    total = table["total"]
+    lean = COLLAPSE_LAWS[0] if total["diff"] > 0 else COLLAPSE_LAWS[1]
+    groups = {
+        f"{row['material']}/{row['construction']}": {
+            "diff": row["diff"],
+            "se": row["se"],
+            "leaning": COLLAPSE_LAWS[0] if row["diff"] > 0 else COLLAPSE_LAWS[1],
+            "verdict": verdict(law, row["better"], row["decisive"]),
+        }
+        for row in table["by_group"]
+        if row["construction"] == "everted"
+    }
+    return {
+        "law": law,
+        "rep": rep,
+        "config": config.fit_key(),
+        "best": lean,
+        "elpd_diff": abs(total["diff"]),
+        "se": total["se"],
+        "leaning": lean,
+        "verdict": verdict(law, total["better"], total["decisive"]),
+        "groups": groups,
+        "loo_reliable": None,  # not asked: the refits are the comparison
+        "n_folds": table["n_folds"],
+        "n_rows": n_rows,
+        "wall_s": time.perf_counter() - t0,
+    }
+
+
 def result_path(out, config: PowerConfig, law: str, rep: int) -> Path:
     """Where replication ``rep`` of ``law`` at the config's design is saved."""
     return Path(out) / config.design / law / f"rep-{rep:04d}.json"
@@ -182,7 +239,8 @@ def pending(out, config: PowerConfig, laws=COLLAPSE_LAWS) -> list[tuple[str, int
             saved = _read(result_path(out, config, law, rep)) if out is not None else None
             if saved is None:
                 todo.append((law, rep))
-            elif saved.get("config") != config.fit_key():
+            elif {"cv": "loo", **saved.get("config", {})} != config.fit_key():
+                # a result saved before the comparison had a choice was compared by PSIS-LOO
                 raise ValueError(
                     f"{result_path(out, config, law, rep)} is from another study (configuration "
                     f"{saved.get('config')}, not {config.fit_key()}); use another --out"
@@ -222,7 +280,7 @@ def run(
                 progress(
                     f"{head}: {res['wall_s']:.1f} s, {res['best']} by {res['elpd_diff']:.2f} "
                     f"+- {res['se']:.2f} -> {res['verdict']}"
-                    f"{'' if res['loo_reliable'] else ' (PSIS-LOO unreliable)'}"
+                    f"{' (PSIS-LOO unreliable)' if res['loo_reliable'] is False else ''}"
                 )
 
     run_tasks(
@@ -279,14 +337,27 @@ def summarize(results: list[dict], config: PowerConfig | None = None, laws=COLLA
                 "n": n,
                 **fractions([r["verdict"] for r in mine]),
                 "leaning_right": sum(r["leaning"] == law for r in mine) / n,
-                "loo_unreliable": sum(not r["loo_reliable"] for r in mine) / n,
+                # None where the refits were the comparison and PSIS-LOO was not asked
+                "loo_unreliable": (
+                    None
+                    if any(r["loo_reliable"] is None for r in mine)
+                    else sum(not r["loo_reliable"] for r in mine) / n
+                ),
                 "groups": groups,
             }
         )
     return {
         "design": config.design if config is not None else None,
         "config": asdict(config) if config is not None else None,
-        "decisive": "|elpd difference| > 2 se (PSIS-LOO of the collapse brackets)",
+        "decisive": (
+            "|elpd difference| > 2 se ("
+            + (
+                "PSIS-LOO of the collapse brackets"
+                if config is None or config.cv == "loo"
+                else f"grouped refits, {config.cv}, of the held-out tubes' observations"
+            )
+            + ")"
+        ),
         "rows": rows,
         "n_results": len(results),
     }

@@ -49,6 +49,12 @@ def register(sub) -> None:
         help="the sweeps: the seed's, or with an extra load sweep at 20.68 kPa or at "
         "L = 0.508 m (default seed)",
     )
+    w.add_argument(
+        "--cv",
+        default="loo",
+        help="the comparison: 'loo' (PSIS-LOO of the two full fits, default), or exact "
+        "grouped refits 'kfold:K' or 'specimen' (K or one refit per specimen, per law)",
+    )
     _common(w, "out/study/power")
     w.set_defaults(func=_cmd_power)
 
@@ -153,9 +159,10 @@ def _cmd_power(args) -> int:
 
     quick = {"reps": 3, "draws": 200, "tune": 300, "chains": 2, "n_specimens": 2}
     size = _sizes(args, quick, {k: v for k, v in asdict(power.PowerConfig()).items()})
-    config = power.PowerConfig(**{**size, "design": args.design})
+    config = power.PowerConfig(**{**size, "design": args.design, "cv": args.cv})
+    fits = "2 fits each" if config.cv == "loo" else f"grouped refits ({config.cv}) each"
     print(
-        f"[power] {config.design} design, 2 laws x {config.reps} datasets, 2 fits each; "
+        f"[power] {config.design} design, 2 laws x {config.reps} datasets, {fits}; "
         f"results in {args.out}",
         file=sys.stderr,
         flush=True,
@@ -175,6 +182,10 @@ def _cmd_power(args) -> int:
     return 1 if result["failed"] else 0
 
 
+def _fraction(x) -> str:
+    return "not asked" if x is None else f"{x:.2f}"
+
+
 def power_table(result: dict) -> str:
     """The power study's table as text (Markdown), one row per true law."""
     lines = [
@@ -191,7 +202,7 @@ def power_table(result: dict) -> str:
         )
         lines.append(
             f"| {r['law']} | {r['n']} | {r['right']:.2f} | {r['wrong']:.2f} | "
-            f"{r['undecided']:.2f} | {r['leaning_right']:.2f} | {r['loo_unreliable']:.2f} | "
+            f"{r['undecided']:.2f} | {r['leaning_right']:.2f} | {_fraction(r['loo_unreliable'])} | "
             f"{groups} |"
         )
     return "\n".join(lines)

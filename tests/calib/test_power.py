@@ -32,6 +32,9 @@ def test_a_verdict_is_right_wrong_or_undecided(better, decisive, want):
         ({"reps": 0}, "reps must be an integer >= 1"),
         ({"design": "tall"}, "design must be one of"),
         ({"tune": -2}, "tune must be an integer >= 0"),
+        ({"cv": "auto"}, "cv must be 'loo', 'specimen' or 'kfold:K', got 'auto'"),
+        ({"cv": "kfold:1"}, "kfold needs an integer number of folds >= 2"),
+        ({"cv": "psis"}, "cv must be 'specimen', 'kfold:K' or 'auto'"),
     ],
 )
 def test_a_power_config_refuses_bad_values(kw, match):
@@ -114,3 +117,51 @@ def test_one_power_replication_fits_both_laws_and_compares_them():
     assert res["verdict"] in power.VERDICTS and res["best"] in ("load", "displacement")
     assert set(res["groups"]) == {"LDPE/everted", "nylon/everted"}
     assert res["se"] > 0 and res["elpd_diff"] >= 0
+
+
+def test_a_replication_by_grouped_refits_takes_the_verdict_of_the_refits(monkeypatch):
+    from evertcal.calib import crossval
+
+    seen = {}
+
+    def fake_cv(settings, ds, cv, **kw):
+        seen.update(cv=cv, laws=[s.collapse_law for s in settings.values()], **kw)
+        group = {"diff": -6.0, "se": 2.0, "better": "displacement", "decisive": True}
+        straight = {"diff": 0.1, "se": 1.0, "better": "load", "decisive": False}
+        return {
+            "n_folds": 3,
+            "total": {"diff": -5.0, "se": 2.0, "better": "displacement", "decisive": True},
+            "by_group": [
+                {"material": "LDPE", "construction": "everted", **group},
+                {"material": "LDPE", "construction": "straight", **straight},
+            ],
+        }
+
+    monkeypatch.setattr(crossval, "compare_cv", fake_cv)
+    config = power.PowerConfig(reps=1, n_specimens=1, cv="kfold:3", draws=7, tune=8)
+    res = power.replicate("displacement", 0, config)
+    assert "error" not in res, res.get("traceback")
+    assert seen["cv"] == "kfold:3" and seen["laws"] == ["load", "displacement"]
+    assert (seen["draws"], seen["tune"]) == (7, 8)
+    assert res["verdict"] == "right" and res["best"] == "displacement"
+    assert (res["elpd_diff"], res["se"], res["n_folds"]) == (5.0, 2.0, 3)
+    assert res["groups"] == {
+        "LDPE/everted": {"diff": -6.0, "se": 2.0, "leaning": "displacement", "verdict": "right"}
+    }
+    assert res["loo_reliable"] is None
+    summary = power.summarize([res], config)
+    assert summary["rows"][0]["loo_unreliable"] is None and "grouped refits" in summary["decisive"]
+    wrong = power.replicate("load", 0, config)  # the same table for a load-law truth
+    assert wrong["verdict"] == "wrong"
+
+
+def test_results_saved_before_the_choice_of_comparison_count_as_psis_loo(tmp_path):
+    config = power.PowerConfig(reps=1)
+    old = _fake("load", 0, config, "right", "load")
+    old["config"].pop("cv")  # as written before PowerConfig had a cv
+    path = power.result_path(tmp_path, config, "load", 0)
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps(old))
+    assert power.pending(tmp_path, config) == [("displacement", 0)]
+    with pytest.raises(ValueError, match="is from another study"):
+        power.pending(tmp_path, power.PowerConfig(reps=1, cv="kfold:5"))

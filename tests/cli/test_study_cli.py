@@ -133,3 +133,37 @@ def test_bad_flags_are_refused_by_the_parser(argv, capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main(argv)
     assert exc.value.code == 2
+
+
+def test_power_by_grouped_refits_says_psis_loo_was_not_asked(tmp_path, monkeypatch, capsys):
+    seen = []
+
+    def fake(law, rep, config):
+        seen.append(config.cv)
+        return {
+            "law": law,
+            "rep": rep,
+            "config": config.fit_key(),
+            "best": law,
+            "elpd_diff": 5.0,
+            "se": 1.0,
+            "leaning": law,
+            "verdict": "right",
+            "groups": {},
+            "loo_reliable": None,
+            "n_rows": 1,
+            "wall_s": 1.0,
+        }
+
+    monkeypatch.setattr(power, "replicate", fake)
+    argv = ["study", "power", "--cv", "kfold:3", "--reps", "1", "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
+    assert seen == ["kfold:3", "kfold:3"]
+    out = capsys.readouterr().out
+    assert (
+        "grouped refits, kfold:3" in out
+        and "| load | 1 | 1.00 | 0.00 | 0.00 | 1.00 | not asked |" in out
+    )
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["study", "power", "--cv", "auto", "--out", str(tmp_path)])
+    assert exc.value.code == 2 and "cv must be 'loo'" in capsys.readouterr().err
