@@ -348,17 +348,23 @@ def _print_cv(result) -> None:
     cvr = result.get("cv")
     if cvr is None:
         return
+    print("\n" + "\n".join(cv_lines(cvr)))
+
+
+def cv_lines(cvr: dict) -> list[str]:
+    """The grouped cross-validation table as lines of text: the total, then per group."""
     a, b = cvr["names"]
-    print(
-        f"\ngrouped cross-validation ({cvr['cv']}, {cvr['n_folds']} folds; held-out specimens "
+    lines = [
+        f"grouped cross-validation ({cvr['cv']}, {cvr['n_folds']} folds; held-out specimens "
         f"scored as new tubes; {a} minus {b}, positive favours {a}):"
-    )
+    ]
     for r in [{"material": "total", "construction": "", **cvr["total"]}, *cvr["by_group"]]:
         verdict = (r["better"] or "undecided") + ("" if r["decisive"] else " (not decisive)")
         if r["same_law"]:
             verdict += " [same law in both runs]"
-        print(
+        lines.append(
             f"  {r['material']:6} {r['construction']:9} n={r['n_specimens']:3d}  "
             f"elpd {r['elpd'][a]:9.2f} {r['elpd'][b]:9.2f}  "
             f"{r['diff']:+8.2f} +- {r['se']:5.2f}  -> {verdict}"
         )
+    return lines

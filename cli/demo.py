@@ -1,11 +1,13 @@
 """``evertcal demo``: the main job on the bundled defaults, ending in the validation report.
 
 Six stages: load the bundled data, calibrate under both collapse laws, compare
-them by PSIS-LOO, predict at the seed's conditions, rank candidate tubes at the
-seed's tube sizes (:mod:`evertcal.calib.design`), and run the quick forward
-benchmark (saved as ``bench_forward.json`` in ``--out``) whose results the report
-shows in its Numerics section. The demo ends with what to measure next: the best
-three candidates for deciding the collapse law and for the allowable load.
+them by PSIS-LOO (and by exact grouped refits, kfold:5, where PSIS-LOO's Pareto
+k says it is unreliable, so that no verdict rests on it), predict at the seed's
+conditions, rank candidate tubes at the seed's tube sizes
+(:mod:`evertcal.calib.design`), and run the quick forward benchmark (saved as
+``bench_forward.json`` in ``--out``) whose results the report shows in its
+Numerics section. The demo ends with what to measure next: the best three
+candidates for deciding the collapse law and for the allowable load.
 """
 
 from __future__ import annotations
@@ -15,7 +17,10 @@ import sys
 from pathlib import Path
 
 from ..jsonout import write as write_json
-from .calibrate import print_summary
+from .calibrate import cv_lines, print_summary
+
+CV = "kfold:5"
+"""The demo's grouped cross-validation, where PSIS-LOO is unreliable: 5 refits per law."""
 
 __all__ = ["register"]
 
@@ -70,7 +75,7 @@ def _cmd_demo(args) -> int:
             note(f"WARNING ({law}): {w}")
         for w in adequacy.misfit_warnings(tree):
             note(f"WARNING ({law}): {w}")
-    stage(3, "comparing the collapse laws by PSIS-LOO")
+    stage(3, "comparing the collapse laws")
     comparison = fit.compare(runs)
     second = comparison["ranking"][1]
     diff, dse = comparison["elpd_diff"][second], comparison["dse"][second]
@@ -84,12 +89,18 @@ def _cmd_demo(args) -> int:
     rec = crossval.cv_recommendation(runs)
     for message in rec["messages"]:
         note(f"WARNING: PSIS-LOO unreliable for {message}")
+    cv = None
     if rec["refit"]:
+        # no verdict rests on a broken approximation: the exact grouped refits decide
         note(
-            "no verdict rests on that approximation: the exact grouped refits are "
-            f"`evertcal compare {out / 'run_load.nc'} {out / 'run_displacement.nc'} --cv kfold:5` "
-            "(about ten minutes on two cores)"
+            f"so the verdict is by exact grouped refits ({CV}: each fold's specimens left out, "
+            "both laws refitted, the left-out tubes scored as new tubes of their group)"
         )
+        cv = crossval.compare_cv(runs, cv=CV, progress=note)
+        for line in cv_lines(cv):
+            note(line)
+        clear = cv["total"]["decisive"]
+        note(f"the refits took {cv['refit_s']:.0f} s")
     # the verdict is about synthetic data: say which law its generator used per group
     laws = {
         f"{m} {c}": spec["law"]
@@ -124,8 +135,11 @@ def _cmd_demo(args) -> int:
         predictions=predictions,
         progress=lambda m: note(m),
         designs=designs,
+        cv=cv,
     )
     best = comparison["ranking"][0]
+    if cv is not None and cv["total"]["better"] is not None:
+        best = cv["total"]["better"]
     rank = "preferred" if clear else "higher-ranked, not clearly better"
     print(f"\nposterior under the {rank} ({best}) law:")
     print_summary(

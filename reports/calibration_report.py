@@ -16,7 +16,7 @@ to. Sections, in order:
 - Parameters: the posterior of every key parameter; the effective modulus per
   material and the nylon's ratio to its tensile modulus against the seed's
   25 %; the collapse factors and displacement thresholds against the seed.
-- Model comparison of the two collapse laws (PSIS-LOO), when two runs are given.
+- Model comparison of the two collapse laws (PSIS-LOO, and exact grouped refits when given).
 - Collapse probability: P(collapse) maps over load x length with the
   allowable contour, and the predictions and allowables at the seed's conditions.
 - Diagnostics: R-hat, ESS, divergences, rank plots, posterior predictive checks.
@@ -43,7 +43,7 @@ from .html import Figures, page, table
 from .report_common import SCENE_TITLES, SECTION_TITLES, SWEPT, esc
 from .sections_design import design_section
 from .sections_diagnostics import diagnostics_section
-from .sections_parameters import comparison_section, parameters_section
+from .sections_parameters import comparison_section, cv_section, parameters_section
 from .sections_physics import physics_section
 from .sections_probability import probability_section
 from .sections_scenes import data_section, obstacle_section, profile_section, sweep_section
@@ -150,6 +150,7 @@ def write_report(
     provenance: dict | None = None,
     progress=None,
     designs: dict | None = None,
+    cv: dict | None = None,
 ) -> Path:
     """Write ``out/index.html`` with its figures beside it (or embedded) and return its path.
 
@@ -185,6 +186,10 @@ def write_report(
     designs : dict, optional
         Results of :func:`evertcal.calib.design.design` by goal; when given, the section
         on what to measure next shows their best candidates and utility maps.
+    cv : dict, optional
+        Exact grouped cross-validation of two runs
+        (:func:`evertcal.calib.crossval.compare_cv`); when given, the comparison section
+        shows it beside PSIS-LOO, and its preferred run draws the deflection bands.
     """
     from ..calib import fit
 
@@ -206,6 +211,8 @@ def write_report(
         if comparison and "ranking" in comparison and comparison["ranking"][0] in runs
         else next(iter(runs))
     )
+    if cv is not None and cv["total"]["better"] in runs:
+        best = cv["total"]["better"]  # the exact refits over the approximation
     primary = runs[best]
     sections: list[tuple[str, str]] = [(SECTION_TITLES["data"], data_section(runs, ds))]
     sections.append((SECTION_TITLES["physics"], physics_section(runs)))
@@ -221,7 +228,10 @@ def write_report(
     say("section: parameters")
     sections.append((SECTION_TITLES["parameters"], parameters_section(runs, ds, truth, out, figs)))
     if comparison and "ranking" in comparison:
-        sections.append((SECTION_TITLES["comparison"], comparison_section(comparison)))
+        body = comparison_section(comparison)
+        if cv is not None:
+            body += cv_section(cv)
+        sections.append((SECTION_TITLES["comparison"], body))
     elif comparison:
         sections.append(
             (

@@ -272,3 +272,35 @@ def comparison_section(comparison: dict) -> str:
         f"<b>{esc(best)}</b> law is {verdict} preferred over the {esc(other)} law on these "
         f"data.{note}</p>"
     )
+
+
+def cv_section(cv: dict) -> str:
+    """Exact grouped cross-validation of two runs (:func:`evertcal.calib.crossval.compare_cv`)."""
+    a, b = cv["names"]
+    rows = []
+    for r in [{"material": "total", "construction": "", **cv["total"]}, *cv["by_group"]]:
+        verdict = (r["better"] or "undecided") + ("" if r["decisive"] else " (not decisive)")
+        if r["same_law"]:
+            verdict += "; same law in both runs"
+        rows.append(
+            [
+                f"{r['material']} {r['construction']}".strip(),
+                str(r["n_specimens"]),
+                f"{r['elpd'][a]:.1f}",
+                f"{r['elpd'][b]:.1f}",
+                format_pm(r["diff"], r["se"]),
+                verdict,
+            ]
+        )
+    total = cv["total"]
+    best = total["better"] or "neither law"
+    verdict = "decisively" if total["decisive"] else "not decisively (within 2 standard errors)"
+    return (
+        table(["group", "specimens", f"elpd {a}", f"elpd {b}", f"{a} - {b} ± se", "verdict"], rows)
+        + f"<p>Exact grouped cross-validation ({esc(cv['cv'])}, {cv['n_folds']} refits per law): "
+        "each fold's specimens are left out, both laws are refitted on the rest, and the "
+        "left-out specimens' deflections and collapse brackets are scored as new tubes of "
+        f"their group. <b>{esc(best)}</b> is preferred {verdict}; this verdict, not the "
+        "PSIS-LOO table above, is the one to read where Pareto k is high. The standard "
+        "error is over held-out specimens and leaves out the refits' Monte Carlo error.</p>"
+    )

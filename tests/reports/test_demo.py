@@ -11,7 +11,7 @@ import pytest
 def test_demo_runs_its_six_stages_and_writes_the_report(
     bundled_runs, tmp_path, monkeypatch, capsys
 ):
-    from evertcal.calib import fit
+    from evertcal.calib import crossval, fit
     from evertcal.cli import main
 
     calls = []
@@ -21,6 +21,19 @@ def test_demo_runs_its_six_stages_and_writes_the_report(
         return fit.load_run(bundled_runs[settings.collapse_law])
 
     monkeypatch.setattr(fit, "calibrate", short_fit)
+    asked = []
+
+    def short_cv(runs, cv, progress):
+        # the refits themselves are compare_cv's (tests/calib/test_crossval.py); here: the
+        # demo asks for them and its verdict and report are theirs, not PSIS-LOO's
+        asked.append((sorted(runs), cv))
+        row = {"n_specimens": 9, "elpd": {"load": -40.0, "displacement": -30.0}, "diff": -10.0}
+        row |= {"se": 3.0, "better": "displacement", "decisive": True, "same_law": False}
+        group = {"material": "LDPE", "construction": "everted", **row}
+        return {"cv": cv, "names": ["load", "displacement"], "n_folds": 5, "total": row,
+                "by_group": [group], "refit_s": 12.0}  # fmt: skip
+
+    monkeypatch.setattr(crossval, "compare_cv", short_cv)
     out = tmp_path / "report"
     assert main(["demo", "--fast", "--out", str(out)]) == 0
     # --fast: the inference benchmark's quick look, two nutpie chains with full warm-up
@@ -32,8 +45,12 @@ def test_demo_runs_its_six_stages_and_writes_the_report(
     # the verdict is said to be on synthetic data that encode the seed's claim
     assert "encodes the seed's claim, a displacement law, for LDPE everted" in captured.err
     # the short runs' PSIS-LOO has Pareto k far above ArviZ's threshold: the demo says so
-    # and names the exact refits
-    assert "PSIS-LOO unreliable" in captured.err and "--cv kfold:5" in captured.err
+    # and its verdict is the exact grouped refits'
+    assert "PSIS-LOO unreliable" in captured.err and asked == [
+        (["displacement", "load"], "kfold:5")
+    ]
+    assert "grouped cross-validation (kfold:5, 5 folds" in captured.err
+    assert "posterior under the preferred (displacement) law" in captured.out
     assert (out / "index.html").is_file()
     assert {p.name for p in out.glob("run_*.nc")} == {"run_load.nc", "run_displacement.nc"}
     assert f"report written to {(out / 'index.html').resolve()}" in captured.out
@@ -42,5 +59,6 @@ def test_demo_runs_its_six_stages_and_writes_the_report(
     assert tail.count("    1. ") == 2 and tail.count("    3. ") == 2
     assert "to decide the collapse law" in tail and "allowable load" in tail
     html = (out / "index.html").read_text(encoding="utf-8")
+    assert "Exact grouped cross-validation (kfold:5, 5 refits per law)" in html
     assert "allowable load" in html
     assert "What to measure next" in html and (out / "design_discriminate.png").is_file()
