@@ -45,6 +45,16 @@ __all__ = ["DEFAULTS", "GOALS", "design", "evaluate", "utility"]
 
 DEFAULTS = {"n_sim": 100, "max_draws": 800, "seed": 0}
 """Outcomes simulated per run and candidate, draws used per run, seed."""
+REFIT_CANDIDATES = 3
+"""With ``refit``: how many of the best-ranked candidates are refitted where advised."""
+REFIT_SAMPLER = {"draws": 300, "tune": 300, "chains": 2}
+"""Each refit's sampler (:func:`evertcal.calib.fit.calibrate`): modest, there are many."""
+
+
+def d_seed(seed) -> int:
+    return DEFAULTS["seed"] if seed is None else int(seed)
+
+
 _TARGET_KEYS = ("material", "construction", "solve_for", "alpha", *SOLVE_FOR, "radius", "thickness")
 
 
@@ -180,7 +190,7 @@ def evaluate(
     splits = [split_draws(r, n_sim, max_draws, seed) for r in runs]
     inner = [s[1] for s in splits]
     rng = np.random.default_rng(seed)
-    lls, collapse = [], []
+    lls, collapse, outcomes = [], [], []
     cache: dict = {}
 
     def params(r, c, which):
@@ -190,11 +200,12 @@ def evaluate(
         return cache[key]
 
     for c in candidates:
-        ll, coll = {}, []
+        ll, coll, outs = {}, [], []
         mf = c.moment_fraction()
         swept = c.steps()[c.swept]
         for a in range(len(runs)):
             out = simulate(params(a, c, 0), c, rng)
+            outs.append(out)
             k = np.minimum(out["k"], mf.size - 1)
             done = out["k"] < mf.size
             coll.append(
@@ -209,9 +220,12 @@ def evaluate(
                 ll[(a, b)] = outcome_loglik(params(b, c, 1), c, out)
         lls.append(ll)
         collapse.append(coll)
+        outcomes.append(outs)
     names = [run_settings(r).collapse_law for r in runs]
     values = _goal_values(goal, target, runs, inner)
-    return Design(list(candidates), names, probs, lls, inner, values, goal, target, collapse)
+    return Design(
+        list(candidates), names, probs, lls, inner, values, goal, target, collapse, outcomes
+    )
 
 
 def utility(d: Design, chosen) -> dict:
@@ -270,8 +284,18 @@ def design(
     max_draws=None,
     seed=None,
     probs=None,
+    refit=0,
+    refit_candidates=REFIT_CANDIDATES,
+    refit_sampler=None,
+    progress=None,
 ) -> dict:
     """Rank candidates by the goal's expected utility; a greedy batch of ``tubes`` of them.
+
+    ``refit`` (0: never): for each of the ``refit_candidates`` best-ranked candidates that
+    is ``refit_advised``, refit at most ``refit`` of its flagged outcomes per run and take
+    its utility from them (:func:`evertcal.calib.design_refit.refit_candidate`; sampler
+    ``refit_sampler``, default :data:`REFIT_SAMPLER`), then rank again. The greedy batch
+    still uses the reweighting. ``progress`` is called with a line before each refit.
 
     Returns
     -------
@@ -319,6 +343,24 @@ def design(
         )
         rows.append(row)
     order = sorted(range(len(rows)), key=lambda i: -rows[i]["utility"])
+    if refit:
+        from .design_refit import refit_candidate
+
+        if isinstance(refit, bool) or not isinstance(refit, int) or refit < 2:
+            raise ValueError(
+                f"refit must be 0 or an integer >= 2 (outcomes per run), got {refit!r}"
+            )
+        sampler = dict(REFIT_SAMPLER if refit_sampler is None else refit_sampler)
+        for i in order[:refit_candidates]:
+            if not rows[i]["refit_advised"]:
+                continue
+            r = refit_candidate(
+                d, runs, i, refit, fit_kwargs=sampler, seed=d_seed(seed), progress=progress
+            )
+            rows[i]["reweighted"] = {k: rows[i][k] for k in ("utility", "mc_error")}
+            rows[i].update({k: v for k, v in r.items() if k != "refit"})
+            rows[i]["refit"] = r["refit"]
+        order = sorted(range(len(rows)), key=lambda i: -rows[i]["utility"])
     batch, chosen = [], []
     for _ in range(tubes):
         left = [i for i in range(len(candidates)) if i not in chosen]

@@ -385,6 +385,7 @@ class Design:
     goal: str = "discriminate"
     target: dict = field(default_factory=dict)
     collapse: list = field(default_factory=list)  # per candidate, per run: simulated collapse
+    outcomes: list = field(default_factory=list)  # per candidate, per run: :func:`simulate`'s
 
     def total(self, chosen) -> dict:
         """Summed log-likelihoods of a batch of candidates (independent tubes per draw)."""

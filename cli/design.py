@@ -133,6 +133,15 @@ def register(sub) -> None:
         default=10,
         help="rows of the printed table (default 10)",
     )
+    p.add_argument(
+        "--refit",
+        type=positive_int("--refit"),
+        default=0,
+        metavar="M",
+        help="where the reweighting degenerates (refit advised) among the 3 best-ranked "
+        "candidates: refit M (>= 2) of its flagged outcomes per law with the tube added, "
+        "and take its utility from them (2 x 300 draws each; default 0: never)",
+    )
     add_seed(p)
     add_json(p, help="print JSON in SI units, best first")
     p.add_argument("--out", default=None, help="write design.json and the utility plot here")
@@ -175,6 +184,8 @@ def _cmd_design(args) -> int:
         max_draws=args.max_draws,
         seed=args.seed,
         probs=probs,
+        refit=args.refit,
+        progress=lambda m: print(f"      {m}", file=sys.stderr, flush=True),
     )
     doc = _document(result)
     if args.out:
@@ -220,6 +231,8 @@ def _document(result: dict) -> dict:
         "pareto_k_max",
         "flagged_share",
         "refit_advised",
+        "refit",
+        "reweighted",
         "collapse",
     )
     cands = [{k: r[k] for k in keep if k in r} for r in result["candidates"]]
@@ -282,6 +295,9 @@ def _print_table(result: dict, top: int) -> None:
             for law, v in r["collapse"].items()
         )
         flag = " refit advised" if r["refit_advised"] else ""
+        if "refit" in r:
+            n = sum(x["refitted"] for x in r["refit"]["sources"])
+            flag = f" refitted ({n} outcomes; reweighted {r['reweighted']['utility']:.4g})"
         print(line + f" {r['pareto_k_max']:6.2f}  {coll}{flag}")
     if len(result["batch"]) > 1:
         print(f"\ngreedy batch of {len(result['batch'])}:")
@@ -292,10 +308,10 @@ def _print_table(result: dict, top: int) -> None:
                 f"    {r['material']} {r['construction']} {r['scene']}, {_show(r)}: batch "
                 f"utility {b['utility']:.4g} ± {b['mc_error']:.2g}"
             )
-    if any(r["refit_advised"] for r in result["candidates"][:top]):
+    if any(r["refit_advised"] and "refit" not in r for r in result["candidates"][:top]):
         print(
             "\nrefit advised: Pareto k above the threshold for many simulated outcomes; the "
-            "reweighted draws are unreliable there (refit with the tube added to check)",
+            "reweighted draws are unreliable there (--refit M refits M of them per law)",
             file=sys.stderr,
         )
 
