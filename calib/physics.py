@@ -139,6 +139,25 @@ def weighted_tip_mean(q, length, p, r, t, w, e, scale, law):
     return scale * p * length**2 / (e * t * k) * f, tot * k
 
 
+def weighted_slope_mean(q, length, p, r, t, w, e, scale, law):
+    """slope(Q, w) - slope(0, w) at pressure p s, as a PyTensor tensor, capped as the tip's.
+
+    slope = p s L / (E t) G(A / s, B / s) (:func:`evertcal.calib.weight_ops.weighted_slope`);
+    beyond the cap it is evaluated at the pressure that brings the root back to XI_CAP.
+    """
+    import pytensor.tensor as pt
+
+    from .model import XI_CAP
+    from .weight_ops import weighted_slope
+
+    pr3 = p * r**3
+    a = q * length / pr3 / scale
+    b = w * length**2 / (2.0 * pr3) / scale
+    tot = a + b
+    k = pt.switch(tot > XI_CAP, XI_CAP / tot, 1.0)
+    return scale * p * length / (e * t * k) * weighted_slope(a * k, b * k, law)
+
+
 def _weight_range(ds) -> tuple[float, float]:
     if ds is None or "weight_per_length" not in ds:
         return 0.0, 0.0

@@ -67,7 +67,10 @@ from ..forward import universal as _universal
 from ..forward import weight as _weight
 from ..forward._validate import LAWS, check_law
 
-__all__ = ["WeightedTipOp", "weighted_deflection"]
+__all__ = ["QUANTITIES", "WeightedTipOp", "weighted_deflection", "weighted_slope"]
+
+QUANTITIES = ("tip", "slope")
+"""What the Op gives: the tip deflection's F (default) or the tip slope's G."""
 
 _PI = _universal.PI_HI
 _LO = _universal.PI_LO
@@ -99,102 +102,154 @@ def _tables(law: str) -> tuple:
 
 
 @numba.njit(inline="always", **_OPTS)
-def _phis(xi, A, B):
-    """(r / D, phi_2, phi_3) at m = xi."""
+def _pw(r, k):
+    """R ** k for a small integer k >= 0 (0 for a negative k: its factor vanishes)."""
+    if k < 0:
+        return 0.0
+    out = 1.0
+    for _ in range(k):
+        out *= r
+    return out
+
+
+@numba.njit(inline="always", **_OPTS)
+def _phi(k, r, B, D):
+    """phi_k = d(r^k / D)/dm = k r^(k-1) / D^2 - 2 B r^k / D^3."""
+    return k * _pw(r, k - 1) / (D * D) - 2.0 * B * _pw(r, k) / (D * D * D)
+
+
+@numba.njit(inline="always", **_OPTS)
+def _dphi(k, r, B, D):
+    """phi_k' = k (k-1) r^(k-2) / D^3 - 6 k B r^(k-1) / D^4 + 12 B^2 r^k / D^5."""
+    d3 = D * D * D
+    return (
+        k * (k - 1) * _pw(r, k - 2) / d3
+        - 6.0 * k * B * _pw(r, k - 1) / (d3 * D)
+        + 12.0 * B * B * _pw(r, k) / (d3 * D * D)
+    )
+
+
+@numba.njit(inline="always", **_OPTS)
+def _phis(n, xi, A, B):
+    """(r^n / D, phi_(n+1), phi_(n+2)) at m = xi: the value's and the two derivatives'."""
     D = math.sqrt(A * A + 4.0 * B * xi)
     r = 2.0 * xi / (A + D)
-    d2 = D * D
-    d3 = d2 * D
-    return r / D, 2.0 * r / d2 - 2.0 * B * r * r / d3, 3.0 * r * r / d2 - 2.0 * B * r * r * r / d3
+    return _pw(r, n) / D, _phi(n + 1, r, B, D), _phi(n + 2, r, B, D)
 
 
 @numba.njit(**_OPTS)
-def _point(A, B, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw, vx, vw, pcu):
-    """(F, dF/dA, dF/dB) at one (A, B) >= 0 with A + B < pi (module docstring)."""
-    inv3 = 1.0 / (3.0 * math.pi)
+def _integrals(n, A, B, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw, vx, vw, pcu):
+    """(N, K_1, K_2, kappa(xi_L) / (A + 2B)) for A + B > pi/2 (module docstring).
+
+    N = integral kappa(m) r^n / D dm and K_j = integral kappa(m) phi_(n+j) dm over the
+    wrinkled range m in (pi/2, xi_L): n = 1 the tip deflection's, n = 0 the slope's.
+    """
     xil = A + B
-    f = A * inv3
-    fa = inv3
+    # Taylor data of the three phis at m = pi
+    D = math.sqrt(A * A + 4.0 * B * math.pi)
+    r = 2.0 * math.pi / (A + D)
+    fp0, dp0 = _pw(r, n) / D, _phi(n, r, B, D)
+    fp1, dp1 = _phi(n + 1, r, B, D), _dphi(n + 1, r, B, D)
+    fp2, dp2 = _phi(n + 2, r, B, D), _dphi(n + 2, r, B, D)
+    h = _eval(xil, coef_h, mode_hg, 1.0, math.inf)
+    g = _eval(xil, coef_g, mode_hg, 1.0, math.inf)
+    pc = _eval(xil, coef_pc, mode_pc, 1.0, math.inf)
+    i1 = (g - 1.0) * xil * xil / (2.0 * math.pi)
+    i2 = (h - 1.0) * xil * xil * xil / (3.0 * math.pi)
+    j0 = fp0 * i1 + dp0 * (i2 - math.pi * i1)
+    j1 = fp1 * i1 + dp1 * (i2 - math.pi * i1)
+    j2 = fp2 * i1 + dp2 * (i2 - math.pi * i1)
+    full = xil > _SPLIT
+    half = 0.5 * _SPLIT_UV if full else 0.5 * math.sqrt(xil - _HALF_PI)
+    a0 = a1 = a2 = 0.0
+    for j in range(ux.shape[0]):
+        u = half + half * ux[j]
+        xi = _HALF_PI + u * u
+        q0, q1, q2 = _phis(n, xi, A, B)
+        pcm1 = pcu[j] if full else _table_u(u, pc_u) - 1.0
+        k = uw[j] * xi * pcm1 * (2.0 * u)
+        s = math.pi - xi
+        a0 += k * (q0 - fp0 + dp0 * s)
+        a1 += k * (q1 - fp1 + dp1 * s)
+        a2 += k * (q2 - fp2 + dp2 * s)
+    j0 += half * a0 / math.pi
+    j1 += half * a1 / math.pi
+    j2 += half * a2 / math.pi
+    if full:
+        vb = math.sqrt((_PI - xil) + _LO)
+        half = 0.5 * (_SPLIT_UV - vb)
+        a0 = a1 = a2 = 0.0
+        for j in range(vx.shape[0]):
+            v = vb + half + half * vx[j]
+            v2 = v * v
+            xi = _PI - v2
+            tv = _table_v(v, pc_v)
+            q0, q1, q2 = _phis(n, xi, A, B)
+            fv = 2.0 * (tv - v2 * v) / v2 if mode_pc == 2 else 2.0 * (tv - v)
+            k = vw[j] * xi * fv
+            a0 += k * (q0 - fp0 + dp0 * v2)
+            a1 += k * (q1 - fp1 + dp1 * v2)
+            a2 += k * (q2 - fp2 + dp2 * v2)
+        j0 += half * a0 / math.pi
+        j1 += half * a1 / math.pi
+        j2 += half * a2 / math.pi
+    return j0, j1, j2, xil * (pc - 1.0) / math.pi / (A + 2.0 * B)
+
+
+@numba.njit(**_OPTS)
+def _point(n, A, B, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw, vx, vw, pcu):
+    """(F, dF/dA, dF/dB) at one (A, B) >= 0 with A + B < pi (module docstring).
+
+    n = 1: the tip deflection's F; n = 0: the tip slope's G.
+    """
+    inv = 1.0 / (3.0 * math.pi) if n == 1 else 1.0 / (2.0 * math.pi)
+    xil = A + B
+    f = A * inv
+    fa = inv
     fb = 0.0
     if xil > _HALF_PI:
-        # Taylor data of the three phis at m = pi
-        D = math.sqrt(A * A + 4.0 * B * math.pi)
-        r = 2.0 * math.pi / (A + D)
-        d2, d3 = D * D, D * D * D
-        d4, d5 = d3 * D, d3 * d2
-        fp0 = r / D
-        dp0 = 1.0 / d2 - 2.0 * B * r / d3
-        fp2 = 2.0 * r / d2 - 2.0 * B * r * r / d3
-        dp2 = 2.0 / d3 - 12.0 * B * r / d4 + 12.0 * B * B * r * r / d5
-        fp3 = 3.0 * r * r / d2 - 2.0 * B * r * r * r / d3
-        dp3 = 6.0 * r / d3 - 18.0 * B * r * r / d4 + 12.0 * B * B * r * r * r / d5
-        h = _eval(xil, coef_h, mode_hg, 1.0, math.inf)
-        g = _eval(xil, coef_g, mode_hg, 1.0, math.inf)
-        pc = _eval(xil, coef_pc, mode_pc, 1.0, math.inf)
-        i1 = (g - 1.0) * xil * xil / (2.0 * math.pi)
-        i2 = (h - 1.0) * xil * xil * xil / (3.0 * math.pi)
-        j0 = fp0 * i1 + dp0 * (i2 - math.pi * i1)
-        j2 = fp2 * i1 + dp2 * (i2 - math.pi * i1)
-        j3 = fp3 * i1 + dp3 * (i2 - math.pi * i1)
-        full = xil > _SPLIT
-        half = 0.5 * _SPLIT_UV if full else 0.5 * math.sqrt(xil - _HALF_PI)
-        a0 = a2 = a3 = 0.0
-        for j in range(ux.shape[0]):
-            u = half + half * ux[j]
-            xi = _HALF_PI + u * u
-            q0, q2, q3 = _phis(xi, A, B)
-            pcm1 = pcu[j] if full else _table_u(u, pc_u) - 1.0
-            k = uw[j] * xi * pcm1 * (2.0 * u)
-            s = math.pi - xi
-            a0 += k * (q0 - fp0 + dp0 * s)
-            a2 += k * (q2 - fp2 + dp2 * s)
-            a3 += k * (q3 - fp3 + dp3 * s)
-        j0 += half * a0 / math.pi
-        j2 += half * a2 / math.pi
-        j3 += half * a3 / math.pi
-        if full:
-            vb = math.sqrt((_PI - xil) + _LO)
-            half = 0.5 * (_SPLIT_UV - vb)
-            a0 = a2 = a3 = 0.0
-            for j in range(vx.shape[0]):
-                v = vb + half + half * vx[j]
-                v2 = v * v
-                xi = _PI - v2
-                tv = _table_v(v, pc_v)
-                q0, q2, q3 = _phis(xi, A, B)
-                fv = 2.0 * (tv - v2 * v) / v2 if mode_pc == 2 else 2.0 * (tv - v)
-                k = vw[j] * xi * fv
-                a0 += k * (q0 - fp0 + dp0 * v2)
-                a2 += k * (q2 - fp2 + dp2 * v2)
-                a3 += k * (q3 - fp3 + dp3 * v2)
-            j0 += half * a0 / math.pi
-            j2 += half * a2 / math.pi
-            j3 += half * a3 / math.pi
-        kl = xil * (pc - 1.0) / math.pi / (A + 2.0 * B)
+        j0, j1, j2, kl = _integrals(
+            n, A, B, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw, vx, vw, pcu
+        )
         f += j0
-        fa += kl - j2
-        fb += kl - j3
+        fa += kl - j1
+        fb += kl - j2
         if B == 0.0:  # the weightless model's closed forms, from the same tables
-            f = A * h * inv3
-            fa = (3.0 * pc - 2.0 * h) * inv3
-    if B > _HALF_PI:  # N(0, B) = (g(B) - 1) B / (4 pi), the sag's wrinkled part
-        gb = _eval(B, coef_g, mode_hg, 1.0, math.inf)
-        pcb = _eval(B, coef_pc, mode_pc, 1.0, math.inf)
-        f -= (gb - 1.0) * B / (4.0 * math.pi)
-        fb -= (2.0 * pcb - gb - 1.0) / (4.0 * math.pi)
+            pc = _eval(xil, coef_pc, mode_pc, 1.0, math.inf)
+            if n == 1:
+                h = _eval(xil, coef_h, mode_hg, 1.0, math.inf)
+                f = A * h * inv
+                fa = (3.0 * pc - 2.0 * h) * inv
+            else:
+                g = _eval(xil, coef_g, mode_hg, 1.0, math.inf)
+                f = A * g * inv
+                fa = (2.0 * pc - g) * inv
+    if B > _HALF_PI:  # the sag's wrinkled part N(0, B), subtracted: from the unloaded state
+        if n == 1:  # N(0, B) = (g(B) - 1) B / (4 pi)
+            gb = _eval(B, coef_g, mode_hg, 1.0, math.inf)
+            pcb = _eval(B, coef_pc, mode_pc, 1.0, math.inf)
+            f -= (gb - 1.0) * B / (4.0 * math.pi)
+            fb -= (2.0 * pcb - gb - 1.0) / (4.0 * math.pi)
+        else:  # no closed form for the slope's: the same integrals at A = 0
+            s0, _, s2, sl = _integrals(
+                0, 0.0, B, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw, vx,
+                vw, pcu,
+            )  # fmt: skip
+            f -= s0
+            fb -= sl - s2
     if A == 0.0:
         f = 0.0
     return f, fa, fb
 
 
 @numba.njit(**_OPTS)
-def _loop(a, b, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw, vx, vw, pcu):
-    """(F, dF/dA, dF/dB) over flat arrays ``a``, ``b`` of one length."""
-    n = a.shape[0]
-    f = np.empty(n)
-    fa = np.empty(n)
-    fb = np.empty(n)
-    for j in range(n):
+def _loop(n, a, b, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw, vx, vw, pcu):
+    """(F, dF/dA, dF/dB) over flat arrays ``a``, ``b`` of one length (n: :func:`_point`)."""
+    size = a.shape[0]
+    f = np.empty(size)
+    fa = np.empty(size)
+    fb = np.empty(size)
+    for j in range(size):
         x, y = a[j], b[j]
         if math.isnan(x) or math.isnan(y):
             f[j] = fa[j] = fb[j] = math.nan
@@ -202,7 +257,7 @@ def _loop(a, b, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw, v
             f[j] = fa[j] = fb[j] = math.inf
         else:
             f[j], fa[j], fb[j] = _point(
-                x, y, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw, vx, vw, pcu
+                n, x, y, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw, vx, vw, pcu
             )
     return f, fa, fb
 
@@ -233,10 +288,14 @@ class WeightedTipOp(Op):
     1.0
     """
 
-    __props__ = ("law",)
+    __props__ = ("law", "quantity")
 
-    def __init__(self, law: str = "comer"):
+    def __init__(self, law: str = "comer", quantity: str = "tip"):
         self.law = check_law(law)
+        if quantity not in QUANTITIES:
+            raise ValueError(f"quantity must be one of {QUANTITIES}, got {quantity!r}")
+        self.quantity = quantity
+        self.n = QUANTITIES.index(quantity) ^ 1  # tip: n = 1, slope: n = 0
 
     def make_node(self, a, b):
         """Two float64 inputs of one type, three outputs of that type."""
@@ -257,7 +316,7 @@ class WeightedTipOp(Op):
         a, b = (np.asarray(v, dtype=np.float64) for v in inputs)
         if a.shape != b.shape:
             raise ValueError(f"A and B must have one shape, got {a.shape} and {b.shape}")
-        outs = _loop(a.reshape(-1), b.reshape(-1), *_tables(self.law))
+        outs = _loop(self.n, a.reshape(-1), b.reshape(-1), *_tables(self.law))
         for k in range(3):
             output_storage[k][0] = outs[k].reshape(a.shape)
 
@@ -279,22 +338,32 @@ class WeightedTipOp(Op):
         return [[True, True, True], [True, True, True]]
 
     def __str__(self):
-        return f"{type(self).__name__}{{{self.law}}}"
+        return f"{type(self).__name__}{{{self.law}, {self.quantity}}}"
 
 
 @register_funcify_default_op_cache_key(WeightedTipOp)
 def _numba_funcify_weighted(op, node=None, **kwargs):
     tables = _tables(op.law)
     ch, cg, cpc, mhg, mpc, pu, pv, ux, uw, vx, vw, pcu = tables
+    n = op.n
 
     @numba.njit(fastmath={"contract", "nsz"}, no_cpython_wrapper=True, no_cfunc_wrapper=True)
     def weighted_tip_op(a, b):
         fa = np.ascontiguousarray(a).reshape(-1)
         fb = np.ascontiguousarray(b).reshape(-1)
-        f, da, db = _loop(fa, fb, ch, cg, cpc, mhg, mpc, pu, pv, ux, uw, vx, vw, pcu)
+        f, da, db = _loop(n, fa, fb, ch, cg, cpc, mhg, mpc, pu, pv, ux, uw, vx, vw, pcu)
         return f.reshape(a.shape), da.reshape(a.shape), db.reshape(a.shape)
 
     return weighted_tip_op, _CACHE_VERSION
+
+
+def weighted_slope(a, b, law: str = "comer"):
+    """G(A, B) of the module docstring as a PyTensor tensor (A, B broadcast), differentiable once.
+
+    The relative tip slope is then slope(Q, w) - slope(0, w) = p L / (E t) G(A, B).
+    """
+    a, b = pt.broadcast_arrays(pt.as_tensor_variable(a), pt.as_tensor_variable(b))
+    return WeightedTipOp(law, "slope")(a, b)[0]
 
 
 def weighted_deflection(a, b, law: str = "comer"):
