@@ -476,7 +476,9 @@ def factor_constructions(data: ModelData, settings: Settings) -> list[str]:
     return [c for c in data.constructions if c not in settings.threshold_constructions]
 
 
-def _specimen_collapse_factors(data: ModelData, cf, scatter, members, spec_factor, dim: str):
+def _specimen_collapse_factors(
+    data: ModelData, cf, scatter, members, spec_factor, dim: str, keep=None
+):
     """Per-specimen collapse factors f_s of the load-law specimens, inside their own brackets.
 
     ``members`` indexes the specimens whose collapse the load law explains (all of them
@@ -492,13 +494,25 @@ def _specimen_collapse_factors(data: ModelData, cf, scatter, members, spec_facto
     with the transform's Jacobian. Sampling f_s inside its bracket is exact interval
     censoring, and keeps every held step's deflection finite. A threshold specimen has
     no f_s: its bracket enters the posterior once, through the threshold.
+
+    ``keep`` (refit models, :mod:`evertcal.calib.refit`): the brackets' 0/1 weights; a
+    bracket of weight 0 bounds nothing (a = 0, b = infinity), so that specimen's f_s
+    follows the population law alone.
     """
     import pymc as pm
     import pytensor.tensor as pt
 
     n_all = len(data.specimens)
     c = data.collapse
-    if c and not isinstance(c["lo"], np.ndarray):  # latent conditions (calib/physics.py)
+    if c and keep is not None:  # bracket ends are data (calib/refit.py)
+        on = keep > 0
+        lo = pt.set_subtensor(pt.zeros(n_all)[c["spec"]], pt.switch(on, c["lo"], 0.0))
+        hi = pt.set_subtensor(pt.full((n_all,), np.inf)[c["spec"]], pt.switch(on, c["hi"], np.inf))
+        lo, hi = lo[members], hi[members]
+        bounded = pt.isfinite(hi)
+        width = pt.switch(bounded, hi - lo, 1.0)
+        log_width = pt.log(width)
+    elif c and not isinstance(c["lo"], np.ndarray):  # latent conditions (calib/physics.py)
         lo, hi, bounded = physics.member_brackets(c, n_all, members)
         width = pt.switch(bounded, hi - lo, 1.0)
         log_width = pt.log(width)
@@ -576,8 +590,13 @@ def _discrepancy(data: ModelData, settings: Settings, model):
     return apply
 
 
-def build_model(data: ModelData, settings: Settings, functions=None):
+def build_model(data: ModelData, settings: Settings, functions=None, *, refit: bool = False):
     """The PyMC model for ``data`` under ``settings``; only terms with data are built.
+
+    ``refit=True`` builds the same model with every observation and condition as
+    ``pm.Data`` and 0/1 weights per observation, the observed terms as weighted
+    Potentials (:mod:`evertcal.calib.refit`, which states the choices); by default the
+    data are constants and the terms observed variables.
 
     ``functions`` may replace the universal functions, as a pair
     ``(deflection_factor, slope_factor)`` of callables ``f(xi, law) -> tensor``
@@ -597,6 +616,20 @@ def build_model(data: ModelData, settings: Settings, functions=None):
     weighted = settings.self_weight == "data"
     with pm.Model(coords=data.coords()) as model:
         data = physics.latent_conditions(data, settings, model)  # errors in variables
+        keep = None
+        if refit:  # observations and conditions as pm.Data, with their weights
+            from .refit import shared_data
+
+            data, keep = shared_data(data, settings)
+
+        def observe(name, mu, sigma, y, dims, term):
+            if keep is None:
+                return pm.Normal(name, mu=mu, sigma=sigma, observed=y, dims=dims)
+            # sum_i w_i log Normal(y_i | mu_i, sigma_i): at w = 1 the observed variable's
+            # value (a left-out row adds 0, even where its logp would be -inf)
+            lp = pm.logp(pm.Normal.dist(mu=mu, sigma=sigma), y)
+            return pm.Potential(name, pt.switch(keep[term] > 0, keep[term] * lp, 0.0).sum())
+
         if np.isfinite(data.tensile).all():
             ratio = PRIORS["modulus_ratio"].pymc("modulus_ratio", dims="material")
             modulus = pm.Deterministic("modulus", ratio * data.tensile, dims="material")
@@ -635,7 +668,15 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 model.add_coord(sdim, [data.specimens[i] for i in members])
             cf = PRIORS["collapse_factor"].pymc("collapse_factor", dims=("material", cdim))
             cf_scatter = PRIORS["collapse_scatter"].pymc("collapse_scatter")
-            f_s = _specimen_collapse_factors(data, cf, cf_scatter, members, spec_factor, sdim)
+            f_s = _specimen_collapse_factors(
+                data,
+                cf,
+                cf_scatter,
+                members,
+                spec_factor,
+                sdim,
+                None if keep is None else keep["collapse"],
+            )
             # "hinge": s_s = 1, the plain law; "elastica" scales only the other terms
             scaled = settings.straight_near_hinge != "hinge"
             if scaled and sdim == "specimen":  # every specimen has a factor (the load law)
@@ -683,13 +724,7 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 d["thickness"],
                 d["weight"],
             )
-            pm.Normal(
-                "tip",
-                mu=mu,
-                sigma=sigma_of(d["spec"]),
-                observed=d["y"],
-                dims="tip_obs",
-            )
+            observe("tip", mu, sigma_of(d["spec"]), d["y"], "tip_obs", "tip")
 
         if data.slope:
             d = data.slope
@@ -704,13 +739,8 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             )
             sigma_t = PRIORS["sigma_slope"].pymc("sigma_slope")
             mu = pref * slope_factor(zeta, law)
-            pm.Normal(
-                "slope",
-                mu=discrepancy(mu, d["load"], d["length"], d["pressure"], d["radius"], d["spec"]),
-                sigma=sigma_t,
-                observed=d["y"],
-                dims="slope_obs",
-            )
+            mu = discrepancy(mu, d["load"], d["length"], d["pressure"], d["radius"], d["spec"])
+            observe("slope", mu, sigma_t, d["y"], "slope_obs", "slope")
 
         if data.profile or data.obstacle:
             sigma_m = PRIORS["sigma_marker"].pymc("sigma_marker")
@@ -740,7 +770,7 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             )
             s, _ = shape(zeta, d["step"], d["x"] / d["length"])
             s = discrepancy(s, d["load"], d["length"], d["pressure"], d["radius"], d["spec"])
-            pm.Normal("marker", mu=pref * s, sigma=sigma_m, observed=d["y"], dims="marker_obs")
+            observe("marker", pref * s, sigma_m, d["y"], "marker_obs", "profile")
 
         if data.obstacle:
             d = data.obstacle
@@ -759,20 +789,11 @@ def build_model(data: ModelData, settings: Settings, functions=None):
             )
             st = d["step"]
             s, h_step = shape(zeta_step, st, d["x"] / d["length"][st])
-            pm.Normal(
-                "obstacle_marker",
-                mu=pref_step[st] * s,
-                sigma=sigma_m,
-                observed=d["y"],
-                dims="obstacle_marker_obs",
-            )
+            mu = pref_step[st] * s
+            observe("obstacle_marker", mu, sigma_m, d["y"], "obstacle_marker_obs", "obstacle")
             tip_pred = pref_step * h_step
-            pm.Normal(
-                "obstacle_tip",
-                mu=tip_pred,
-                sigma=sigma_m,
-                observed=d["imposed"],
-                dims="obstacle_step",
+            observe(
+                "obstacle_tip", tip_pred, sigma_m, d["imposed"], "obstacle_step", "obstacle_step"
             )
 
         if data.collapse:
@@ -842,7 +863,11 @@ def build_model(data: ModelData, settings: Settings, functions=None):
                 g = (group[0][idx], np.array([pos[k] for k in group[1][idx]], dtype=int))
                 spread = pt.sqrt(thr_scatter**2 + settings.threshold_resolution**2)
                 ll, lo, hi = cdfs(ends[0], ends[1], thr[g], spread)
-                pm.Potential("collapse", ll.sum())
+                term = ll
+                if keep is not None:  # refit weights (calib/refit.py); collapse_loglik keeps ll
+                    w = keep["collapse"][idx]
+                    term = pt.switch(w > 0, w * ll, 0.0)
+                pm.Potential("collapse", term.sum())
                 put(idx, ll, lo, hi)
             pm.Deterministic("collapse_loglik", loglik, dims="collapse_obs")
             pm.Deterministic("collapse_cdf_lo", cdf_lo, dims="collapse_obs")
