@@ -13,10 +13,12 @@ or ``reports`` imports this package. One module per thing measured, each with a
   NUTS reference;
 - :mod:`~evertcal.bench.sweep`: design-sweep scaling and memory on dask;
 - :mod:`~evertcal.bench.ops`: compile, logp+grad and sampling times of the Op
-  layer (``measure()``), cold and warm.
+  layer (``measure()``), cold and warm;
+- :mod:`~evertcal.bench.refit`: refits through one compiled model
+  (:mod:`evertcal.calib.refit`) against compiling every fit.
 """
 
 __all__ = ["NAMES"]
 
 #: The benchmarks, in the order ``make bench`` runs the cheap ones; ``evertcal bench`` offers these.
-NAMES = ("forward", "calibrate", "inference", "sweep", "ops")
+NAMES = ("forward", "calibrate", "inference", "sweep", "ops", "refit")

@@ -63,6 +63,13 @@ def _cmd_bench(args) -> int:
 
         def show(r):
             print(module.format_table(r))
+    elif args.what == "refit":
+        from ..bench import refit as module
+
+        results = module.run(quick=args.quick, progress=progress)
+
+        def show(r):
+            print(module.format_table(r))
     elif args.what == "sweep":
         from ..bench import sweep as module
 
