@@ -5,7 +5,11 @@ fails (Pareto k far above ArviZ's threshold in the groups the collapse-law
 question turns on), so :func:`compare_cv` refits instead: each fold leaves out
 whole specimens, refits :func:`evertcal.calib.fit.calibrate` on the rest with the
 same settings, and scores every left-out specimen as a new tube of its
-(material, construction) group.
+(material, construction) group. Where a run's settings allow (nutpie, in this
+process, no discrepancy term, no errors in variables) its folds are fitted through
+one compiled model of :mod:`evertcal.calib.refit` with weights 0 on the fold's
+specimens, which is the same posterior without compiling per fold; otherwise each
+fold is a ``calibrate`` call (``result["refits"]["path"]`` says which and why).
 
 Folds
 -----
@@ -114,6 +118,7 @@ from .draws import (
 from .fit import calibrate, run_settings
 from .likelihood import interval_logp_np
 from .model import XI_CAP, Settings, prepare
+from .refit import Refitter, supported
 
 __all__ = [
     "CV_DEFAULTS",
@@ -690,22 +695,43 @@ def _refit_scores(
     sampler: str,
     nodes: int,
     factor_nodes: int,
+    refitter: Refitter | None = None,
 ) -> list[dict]:
     """One refit of :func:`compare_cv` and its held-out scores: one task on a cluster.
 
-    Returns per held-out specimen the fields of :func:`heldout_score` that the table
-    uses, without the per-draw arrays (which would only travel back to be dropped).
+    With ``refitter`` (the run's compiled model of the whole data, :mod:`evertcal.calib.
+    refit`) the fold is a data swap, weights 0 on ``held``'s specimens, and a sample;
+    without, a :func:`evertcal.calib.fit.calibrate` of ``train``. Returns per held-out
+    specimen the fields of :func:`heldout_score` that the table uses, without the
+    per-draw arrays (which would only travel back to be dropped).
     """
-    tree = calibrate(
-        train,
-        settings,
-        draws=draws,
-        tune=tune,
-        chains=chains,
-        seed=seed,
-        sampler=sampler,
-        progress=False,
-    )
+    if refitter is not None:
+        held_specs = list(dict.fromkeys(held["specimen"].values.astype(str).tolist()))
+        tree = refitter.fit(leave_out=held_specs, draws=draws, tune=tune, chains=chains, seed=seed)
+    else:
+        tree = calibrate(
+            train,
+            settings,
+            draws=draws,
+            tune=tune,
+            chains=chains,
+            seed=seed,
+            sampler=sampler,
+            progress=False,
+        )
+    return _table_fields(heldout_score(tree, held, nodes=nodes, factor_nodes=factor_nodes))
+
+
+def _refit_path(settings: Settings, ds: xr.Dataset, sampler: str, dask_client) -> str | None:
+    """Why a run's folds cannot go through one :class:`~evertcal.calib.refit.Refitter`."""
+    if dask_client is not None:
+        return "the refits run as dask tasks, and a compiled model does not travel"
+    if sampler != "nutpie":
+        return f"sampler {sampler!r} (the refit path samples with nutpie)"
+    return supported(prepare(ds), settings)
+
+
+def _table_fields(rows: list[dict]) -> list[dict]:
     keep = (
         "specimen",
         "material",
@@ -717,10 +743,7 @@ def _refit_scores(
         "elpd_tip",
         "elpd_collapse",
     )
-    return [
-        {key: r[key] for key in keep}
-        for r in heldout_score(tree, held, nodes=nodes, factor_nodes=factor_nodes)
-    ]
+    return [{key: r[key] for key in keep} for r in rows]
 
 
 def compare_cv(
@@ -812,15 +835,19 @@ def compare_cv(
     jobs = [(k, name) for k in range(len(folds)) for name in names]
     items = [(*splits[k], settings[name], seed + k) for k, name in jobs]
     with connect(scheduler, workers, client) as dask_client:
+        # one compiled model per run, every fold a data swap (calib/refit.py), where it can
+        paths = {name: _refit_path(settings[name], ds, sampler, dask_client) for name in names}
         if dask_client is None:
-            scores = []
+            scores, refitters = [], {}
             for (k, name), item in zip(jobs, items, strict=True):
                 if progress is not None:
                     progress(
                         f"fold {k + 1}/{len(folds)}: refitting {name} without "
                         f"{len(folds[k])} specimen(s)"
                     )
-                scores.append(_refit_scores(*item, **fit_kw))
+                if paths[name] is None and name not in refitters:  # compiled at its first fit
+                    refitters[name] = Refitter(ds, settings[name])
+                scores.append(_refit_scores(*item, refitter=refitters.get(name), **fit_kw))
         else:
 
             def finished(i, _res, done, total):
@@ -858,6 +885,13 @@ def compare_cv(
     result = summarize(rows, names, len(folds), cv)
     result["folds"] = folds
     result["refit_s"] = time.perf_counter() - start
-    result["refits"] = {"draws": draws, "tune": tune, "chains": chains, "sampler": sampler}
+    result["refits"] = {
+        "draws": draws,
+        "tune": tune,
+        "chains": chains,
+        "sampler": sampler,
+        # per run: "refit" (one compiled model, calib/refit.py) or why each fold compiled
+        "path": {k: "refit" if v is None else f"calibrate: {v}" for k, v in paths.items()},
+    }
     result["settings"] = {k: s.to_dict() for k, s in settings.items()}
     return result
