@@ -97,7 +97,14 @@ def test_compare_cv_kfold_2_end_to_end(tmp_path, capsys):
             "displacement",
         ]
     )
-    assert cvr["refits"] == {"draws": 100, "tune": 150, "chains": 2, "sampler": "nutpie"}
+    assert cvr["refits"] == {
+        "draws": 100,
+        "tune": 150,
+        "chains": 2,
+        "sampler": "nutpie",
+        # both runs' folds went through one compiled model each (calib/refit.py)
+        "path": {"load": "refit", "displacement": "refit"},
+    }
     assert sorted(s for f in cvr["folds"] for s in f) == sorted(
         frame.loc[frame["scene"] == "load_sweep", "specimen"].unique()
     )
