@@ -25,6 +25,18 @@ sampling alone is above it, the sampling time and the steps per draw say why.
 Compile cache across processes: a fresh Python process builds the same structure
 and compiles it (``compile_s`` in that process) after this one has; a time well below
 this process's first compile is a hit in PyTensor's on-disk numba cache.
+
+Measured once on a 2-CPU machine shared with other work (load average 13-15, so wall
+times are about 5 times an idle machine's; the CPU times of the process say more):
+per refit, today's path 151-165 s wall (28-33 s CPU; a third fit, whose chain did not
+adapt in 500 steps, 715 s at 519 leapfrog steps per draw) against 53-109 s wall
+(11.5-15 s CPU) through the refit path at 15 steps per draw; ratio 4.6 in mean wall
+time (about 2.5 without the unadapted fit), 4.0 in CPU. The refit model's one compile
+took 196 s there (9 s idle, as the issue's numbers), and pays for itself from the first
+refit. The 3 s target is not met: sampling itself, 2 x 1000 steps of 15 leapfrog steps,
+took 11-15 s of CPU, about 6-7 s of wall on two idle cores. A second process building
+the same structure compiled again (302 s against 196 s): no hit in the on-disk cache,
+so a cache across processes needs more than PyTensor's numba cache.
 """
 
 from __future__ import annotations
