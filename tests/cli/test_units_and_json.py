@@ -133,12 +133,14 @@ def test_no_command_writes_json_other_than_through_the_one_writer():
     allowed = {
         "calib/fit.py",  # run attributes
         "calib/approx.py",  # run attributes
+        "calib/refit.py",  # run attributes (the settings of a refit)
         "calib/contact.py",  # result attributes
         "calib/prediction.py",  # result attributes (draws per group)
         "calib/sweep.py",  # store attributes
         "calib/sweep_grid.py",  # the grid's canonical hash text
         "bench/sweep.py",  # store attributes
         "bench/ops.py",  # a child process's line to its parent
+        "bench/refit.py",  # a child process's line to its parent
         "datasets/synthetic.py",  # the truth file, already allow_nan=False
         "src/evertcal/testing.py",  # run attributes of the hand-made runs
         "src/evertcal/jsonout.py",
