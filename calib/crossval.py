@@ -101,7 +101,7 @@ import xarray as xr
 from scipy import special
 
 from ..forward import tip_deflection
-from . import physics
+from . import heldout_eiv, physics
 from .cluster import connect, map_indexed
 from .draws import (
     discrepancy_factor,
@@ -134,6 +134,11 @@ NODES = 16
 FACTOR_NODES = 64  # Gauss-Legendre nodes in f_new: near the hinge a straight tube's
 # deflections move steeply with its wrinkle scale, and 16 nodes were off by up to 2 in
 # log p on a straight load sweep (64 and 256 agreed to 2e-4; see the tests)
+EIV_NODES = 8  # adaptive Gauss-Hermite nodes per latent gauge offset / radius error
+REFINE_NODES = 5  # per latent: the plain scores that the Gaussian is re-fitted to
+AGH_TOL = 0.02  # |log p| between the 5-node and the refined rule above which z is dense
+DENSE_NODES, DENSE_PANELS = 256, 1  # Gauss-Legendre in z over its support (composite)
+MAX_EIV_DIMS = 3  # latent conditions per held-out specimen (8^3 plain scores at most)
 AUTO_K = 5  # ``--cv auto`` runs kfold:5 when PSIS-LOO is unreliable
 
 
@@ -230,6 +235,50 @@ def _flat_sigma(post: xr.Dataset, material: str, construction: str, index=None) 
     return flatten(sig.sel(sel), index)
 
 
+def _take(values, rows, lead: int) -> np.ndarray:
+    """A term's column at ``rows``: (n,), or (S, 1.., n) for per-draw conditions (S, rows).
+
+    Per-draw columns are the latent true conditions of :mod:`evertcal.calib.heldout_eiv`;
+    ``lead`` is the number of axes of the result's draw-side shape (S, ..., n).
+    """
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim == 1:
+        return v[rows]
+    v = v[:, rows]
+    return v.reshape((v.shape[0],) + (1,) * (lead - 2) + (v.shape[-1],))
+
+
+def _elastica_model(term: dict, rows, opts: dict, end: str = "", params: dict | None = None):
+    """The elastica's tip deflection and its u-derivative as a function of u = log E_new.
+
+    y = L Y(A, beta), A = Q L / (p R^3), beta = p L / (E t) (the model's
+    ``straight_near_hinge="elastica"``: wrinkle scale 1, :mod:`evertcal.calib.model`), so
+    dy / du = -L beta dY/dbeta. Returns ``model(u)`` -> (y, dy/du), each of shape
+    u.shape + (rows,), from the compiled solver (:func:`evertcal.calib.elastica_op.
+    elastica_values`); a discrepancy run's exp(delta_g(xi_L)) multiplies both.
+    """
+    from .elastica_op import elastica_values
+
+    def model(u):
+        u = np.asarray(u, dtype=np.float64)
+        lead = u.ndim + 1
+        q, length, p, r, t = (
+            _take(term[f"{k}{end}"], rows, lead)
+            for k in ("load", "length", "pressure", "radius", "thickness")
+        )
+        a = q * length / (p * r**3)
+        beta = p * length / t * np.exp(-u)[..., None]
+        y, _, dy_db = elastica_values(a, beta, opts["law"])
+        y, dy = length * y, -length * beta * dy_db
+        factor = None if params is None else discrepancy_factor(params, a)
+        if factor is not None:
+            factor = factor.reshape((factor.shape[0],) + (1,) * (lead - 2) + factor.shape[1:])
+            y, dy = y * factor, dy * factor
+        return y, dy
+
+    return model
+
+
 def _unit_deflection(
     term: dict, rows, scale, opts: dict, end: str = "", params: dict | None = None
 ) -> np.ndarray:
@@ -246,7 +295,7 @@ def _unit_deflection(
     tube shares with its group (:mod:`evertcal.calib.draws`).
     """
     q, length, p, r, t, w = (
-        np.asarray(term[f"{k}{end}"], dtype=np.float64)[rows]
+        _take(term[f"{k}{end}"], rows, np.ndim(scale))
         for k in ("load", "length", "pressure", "radius", "thickness", "weight")
     )
     if opts["weighted"] and np.any(w > 0):
@@ -262,17 +311,22 @@ def _unit_deflection(
     return y * factor.reshape((factor.shape[0],) + (1,) * (y.ndim - 2) + factor.shape[1:])
 
 
-def _gauss_newton_centre(a, y, sigma, m, tau, iters=4):
+def _gauss_newton_centre(a, y, sigma, m, tau, iters=4, model=None):
     """Mode and variance in u = log E of prod_i Normal(y_i | a_i e^-u, sigma) Normal(u | m, tau).
 
     ``a`` (..., n) and ``y`` (n,); ``sigma``, ``m``, ``tau`` of shape (...). Gauss-Newton
     steps from the likelihood's own Gaussian approximation combined with the prior; the
-    prior (m, tau^2) where there are no deflections, and (m, 0) where tau is 0.
+    prior (m, tau^2) where there are no deflections, and (m, 0) where tau is 0. With
+    ``model`` (u -> (mu, dmu/du), the elastica's :func:`_elastica_model`) the means are
+    the model's, not a e^-u: ``a`` is then its 1 / E reading at the prior's centre,
+    a = mu(m) e^m, the start, and 8 steps are taken.
     """
     fixed = tau <= 0
     prior_prec = 1.0 / np.where(fixed, 1.0, tau) ** 2
-    if a.shape[-1] == 0:
+    if np.shape(y)[-1] == 0:
         return m + 0.0 * tau, np.where(fixed, 0.0, tau**2)
+    if model is not None:
+        return _model_centre(model, y, sigma, m, tau, fixed, prior_prec)
     s2 = sigma**2
     saa = (a * a).sum(-1)
     say = (a * y).sum(-1)
@@ -290,16 +344,36 @@ def _gauss_newton_centre(a, y, sigma, m, tau, iters=4):
     return np.where(fixed, m, u), np.where(fixed, 0.0, var)
 
 
-def _integrate_modulus(a, y, sigma, m, tau, bracket_fn, nodes):
+def _model_centre(model, y, sigma, m, tau, fixed, prior_prec, iters=8):
+    """:func:`_gauss_newton_centre` for deflections mu(u) that are not a e^-u."""
+    s2 = sigma**2
+    a = model(m)[0] * np.exp(m)[..., None]
+    say = (a * y).sum(-1)
+    good = say > 0
+    w = np.where(good, say / np.where(good, (a * a).sum(-1), 1.0), np.exp(-m))
+    u = np.clip(-np.log(w), m - 5 * tau - 0.5, m + 5 * tau + 0.5)
+    for _ in range(iters):
+        mu, dmu = model(u)
+        grad = ((y - mu) * dmu).sum(-1) / s2 - (u - m) * prior_prec
+        curv = (dmu * dmu).sum(-1) / s2 + prior_prec
+        u = u + np.clip(grad / curv, -0.5, 0.5)
+    _, dmu = model(u)
+    var = 1.0 / ((dmu * dmu).sum(-1) / s2 + prior_prec)
+    return np.where(fixed, m, u), np.where(fixed, 0.0, var)
+
+
+def _integrate_modulus(a, y, sigma, m, tau, bracket_fn, nodes, model=None):
     """Log E_z_E[prod_i N(y_i | a_i / E_new, sigma) * bracket(E_new)] over the tube modulus.
 
     ``a`` (..., n): deflections at E = 1; ``sigma``, ``m`` (log modulus), ``tau``
     (modulus scatter) of shape (...); ``bracket_fn(u)`` the log bracket probability at
     u = log E_new (shape (..., nodes)), or None. Adaptive Gauss-Hermite (module
-    docstring). Returns (log joint, log deflections alone), each of shape (...).
+    docstring). Returns (log joint, log deflections alone), each of shape (...). With
+    ``model`` (the elastica, :func:`_elastica_model`) the deflections at each node are
+    ``model(u)``, not a e^-u, and ``a`` is unused.
     """
     x, wts = np.polynomial.hermite.hermgauss(nodes)
-    c, v = _gauss_newton_centre(a, y, sigma, m, tau)
+    c, v = _gauss_newton_centre(a, y, sigma, m, tau, model=model)
     sd = np.sqrt(v)[..., None]
     u = c[..., None] + np.sqrt(2.0) * sd * x  # (..., nodes)
     m_, tau_ = m[..., None], tau[..., None]
@@ -308,7 +382,10 @@ def _integrate_modulus(a, y, sigma, m, tau, bracket_fn, nodes):
     ratio = -0.5 * ((u - m_) / t) ** 2 + x**2 + 0.5 * np.log(np.where(fixed, 1.0, sd / t) ** 2)
     log_w = np.log(wts / np.sqrt(np.pi)) + np.where(fixed, 0.0, ratio)
     sig = sigma[..., None, None]
-    mu = a[..., None, :] * np.exp(-u)[..., None]  # (..., nodes, n)
+    if model is None:
+        mu = a[..., None, :] * np.exp(-u)[..., None]  # (..., nodes, n)
+    else:
+        mu = model(u)[0]
     ll = (-0.5 * ((y - mu) / sig) ** 2 - np.log(sig) - 0.5 * np.log(2 * np.pi)).sum(-1)
     tip = special.logsumexp(log_w + ll, axis=-1)
     if bracket_fn is None:
@@ -354,6 +431,7 @@ def heldout_score(
     *,
     nodes: int = NODES,
     factor_nodes: int = FACTOR_NODES,
+    eiv_nodes: int = EIV_NODES,
     max_draws=None,
     seed: int = 0,
 ) -> list[dict]:
@@ -369,6 +447,10 @@ def heldout_score(
     nodes, factor_nodes : int
         Quadrature nodes in the tube's modulus (adaptive Gauss-Hermite) and in its
         collapse factor under the load law (Gauss-Legendre in the CDF).
+    eiv_nodes : int
+        Adaptive Gauss-Hermite nodes per latent gauge offset and radius error of a run
+        with errors in variables (:mod:`evertcal.calib.heldout_eiv`; ``eiv_nodes^d``
+        plain scores for d latents, at most :data:`MAX_EIV_DIMS`).
     max_draws, seed
         As in :func:`evertcal.calib.draws.posterior_parameters`.
 
@@ -381,26 +463,22 @@ def heldout_score(
         (deflections alone) and ``logp_collapse`` (brackets alone); ``elpd``,
         ``elpd_tip``, ``elpd_collapse`` are log mean_s exp of each.
     """
-    for label, value in (("nodes", nodes), ("factor_nodes", factor_nodes)):
-        if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < 2:
-            raise ValueError(f"{label} must be an integer >= 2, got {value!r}")
+    for label, value, low in (
+        ("nodes", nodes, 2),
+        ("factor_nodes", factor_nodes, 2),
+        ("eiv_nodes", eiv_nodes, 1),
+    ):
+        if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < low:
+            raise ValueError(f"{label} must be an integer >= {low}, got {value!r}")
     settings = run_settings(run)
-    if settings.pressure_accuracy or settings.radius_accuracy:
-        _refuse_accuracy(settings.pressure_accuracy, settings.radius_accuracy)
-    if settings.straight_near_hinge == "elastica":
-        raise ValueError(
-            "held-out tubes are scored with the small-rotation deflection, whose 1 / E "
-            "scaling the modulus quadrature uses; straight_near_hinge='elastica' cannot be "
-            "scored by grouped cross-validation yet (use 'scaled' or 'hinge')"
-        )
     data = physics.weighted_data(prepare(heldout), settings)
-    accuracy = [physics.accuracies(data, settings, k) for k in ("pressure", "radius")]
-    if any(a.any() for a in accuracy):  # a data column's accuracy
-        _refuse_accuracy(*(float(a.max()) for a in accuracy))
+    a_p = physics.accuracies(data, settings, "pressure")  # per sweep, Pa
+    a_r = physics.accuracies(data, settings, "radius")  # per specimen, m
     opts = {
         "law": settings.law,
         "weighted": settings.self_weight == "data",
         "hinge": settings.straight_near_hinge == "hinge",
+        "elastica": settings.straight_near_hinge == "elastica",
     }
     cache: dict = {}
     rows = []
@@ -416,7 +494,14 @@ def heldout_score(
             cache[m, c] = _group_draws(run, m, c, max_draws, seed)
         p = cache[m, c]
         nn = (nodes, factor_nodes)
-        lp, lp_tip, lp_col = _specimen_logp(p, tip, t_rows, col, c_rows, opts, nn)
+        dims = heldout_eiv.latent_dims(tip, t_rows, col, c_rows, a_p, a_r, i)
+        if not dims:
+            lp, lp_tip, lp_col = _specimen_logp(p, tip, t_rows, col, c_rows, opts, nn)
+        else:
+            _check_latents(name, dims, p)
+            lp, lp_tip, lp_col = _eiv_logp(
+                p, tip, t_rows, col, c_rows, opts, nn, dims, eiv_nodes, name
+            )
         n_draws = lp.size
         rows.append(
             {
@@ -438,55 +523,186 @@ def heldout_score(
     return rows
 
 
-def _refuse_accuracy(pressure: float, radius: float):
-    raise ValueError(
-        "held-out tubes are scored at their recorded pressure and radius; a run fitted with "
-        f"errors in variables (pressure accuracy {pressure!r} Pa, radius accuracy {radius!r} "
-        "m, from Settings or a data column) cannot be scored by grouped cross-validation yet "
-        "(the accuracies must be 0)"
-    )
+def _check_latents(name, dims, params):
+    if len(dims) > MAX_EIV_DIMS:
+        raise ValueError(
+            f"specimen {name!r} has {len(dims)} latent conditions (gauge offsets of its "
+            f"sweeps and its radius error); grouped cross-validation integrates at most "
+            f"{MAX_EIV_DIMS} per held-out specimen ({EIV_NODES}^{MAX_EIV_DIMS} plain scores)"
+        )
+    if params.get("discrepancy") is not None:
+        raise ValueError(
+            "a run with both a discrepancy term and errors in variables cannot be scored by "
+            "grouped cross-validation yet: the discrepancy's xi_L would move with each "
+            f"latent condition of specimen {name!r} (pressure_accuracy and radius_accuracy "
+            "must be 0, or discrepancy off)"
+        )
 
 
 def _specimen_logp(p, tip, t_rows, col, c_rows, opts, nodes):
-    """Per-draw log p_s of one specimen: (joint, deflections alone, brackets alone)."""
+    """Per-draw log p_s of one specimen: (joint, deflections alone, brackets alone).
+
+    The conditions may be per draw (arrays (S, rows): a node of the latent conditions,
+    :func:`_eiv_logp`); a bracket whose ends cross at such a node scores -inf there.
+    """
     nodes, f_nodes = nodes
     S = p["modulus"].size
     y = tip["y"][t_rows] if t_rows.size else np.zeros(0)
     m, tau, sigma = np.log(p["modulus"]), p["modulus_scatter"], p["sigma"]
     zeros = np.zeros(S)
+    elastica = opts.get("elastica", False)
     if p["collapse_law"] == "load":
         # the wrinkle scale smoothmax(1, f_new) moves the deflections: f_new is
-        # integrated over the bracket (its whole law where there is none)
+        # integrated over the bracket (its whole law where there is none); the
+        # elastica's deflections do not move with it (wrinkle scale 1)
         lo, hi = 0.0, np.inf
         if c_rows.size:
-            lo = float(np.max(col["lo"][c_rows]))
-            hi = float(np.min(col["hi"][c_rows]))
-        whole = _load_tip(p, tip, t_rows, y, opts, nodes, f_nodes, 0.0, np.inf)
-        if not lo < hi:  # brackets that do not overlap: no one tube has them all
+            lo = np.max(_take(col["lo"], c_rows, 2), axis=-1)
+            hi = np.min(_take(col["hi"], c_rows, 2), axis=-1)
+        if elastica:
+            whole = _elastica_tip(p, tip, t_rows, y, opts, nodes)
+        else:
+            whole = _load_tip(p, tip, t_rows, y, opts, nodes, f_nodes, 0.0, np.inf)
+        ok = lo < hi
+        if not np.any(ok):  # brackets that do not overlap: no one tube has them all
             return np.full(S, -np.inf), whole, np.full(S, -np.inf)
         if not c_rows.size:
             return whole, whole, zeros
-        log_pb = interval_logp_np(lo, hi, p["collapse_factor"], p["collapse_scatter"])
-        given = _load_tip(p, tip, t_rows, y, opts, nodes, f_nodes, lo, hi)
+        none = 0.0
+        if not np.all(ok):
+            lo, hi, none = (
+                np.where(ok, lo, 0.0),
+                np.where(ok, hi, np.inf),
+                np.where(ok, 0.0, -np.inf),
+            )
+        log_pb = interval_logp_np(lo, hi, p["collapse_factor"], p["collapse_scatter"]) + none
+        given = whole if elastica else _load_tip(p, tip, t_rows, y, opts, nodes, f_nodes, lo, hi)
         return log_pb + given, whole, log_pb
-    a = _unit_deflection(tip, t_rows, np.ones((S, 1)), opts, params=p)
+    model = a = None
+    if elastica:
+        model = _elastica_model(tip, t_rows, opts, params=p)
+    else:
+        a = _unit_deflection(tip, t_rows, np.ones((S, 1)), opts, params=p)
     if p["collapse_law"] != "displacement" or not c_rows.size:
-        joint, _ = _integrate_modulus(a, y, sigma, m, tau, None, nodes)
+        joint, _ = _integrate_modulus(a, y, sigma, m, tau, None, nodes, model)
         return joint, joint, zeros
     ends = []
     for end, present, absent in (("held", "has_lo", 0.0), ("collapsed", "has_hi", np.inf)):
-        unit = _unit_deflection(col, c_rows, np.ones((S, 1)), opts, f"_{end}", p)  # (S, b)
-        ends.append(np.where(col[present][c_rows], unit, absent))
+        if elastica:
+            ends.append((_elastica_model(col, c_rows, opts, f"_{end}", p), col[present][c_rows]))
+        else:
+            unit = _unit_deflection(col, c_rows, np.ones((S, 1)), opts, f"_{end}", p)  # (S, b)
+            ends.append(np.where(col[present][c_rows], unit, absent))
     thr = p["displacement_threshold"][:, None, None]
     spread = p["threshold_spread"][:, None, None]
 
     def bracket_fn(u):
+        if elastica:  # the elastica's ends at each node of E_new
+            (lo_m, has_lo), (hi_m, has_hi) = ends
+            lo_y = np.where(has_lo, lo_m(u)[0], 0.0)
+            hi_y = np.where(has_hi, hi_m(u)[0], np.inf)
+            return interval_logp_np(lo_y, hi_y, thr, spread).sum(-1)
         e = np.exp(-u)[..., None]  # (S, nodes, 1): every deflection scales as 1 / E_new
         return interval_logp_np(ends[0][:, None] * e, ends[1][:, None] * e, thr, spread).sum(-1)
 
-    joint, alone = _integrate_modulus(a, y, sigma, m, tau, bracket_fn, nodes)
+    joint, alone = _integrate_modulus(a, y, sigma, m, tau, bracket_fn, nodes, model)
     none = np.zeros((S, 0))
     col_alone, _ = _integrate_modulus(none, np.zeros(0), sigma, m, tau, bracket_fn, nodes)
+    return joint, alone, col_alone
+
+
+def _elastica_tip(p, tip, t_rows, y, opts, nodes):
+    """Log E[prod_i N(y_i | L Y(A_i, beta_i(E_new)), sigma)] per draw (wrinkle scale 1)."""
+    if not t_rows.size:
+        return np.zeros(p["modulus"].size)
+    model = _elastica_model(tip, t_rows, opts, params=p)
+    m, tau, sigma = np.log(p["modulus"]), p["modulus_scatter"], p["sigma"]
+    return _integrate_modulus(None, y, sigma, m, tau, None, nodes, model)[0]
+
+
+def _eiv_logp(p, tip, t_rows, col, c_rows, opts, nodes, dims, eiv_nodes, name=""):
+    """:func:`_specimen_logp` with the tube's latent conditions ``dims`` integrated out.
+
+    Adaptive Gauss-Hermite in the latents z (:mod:`evertcal.calib.heldout_eiv`): nodes
+    centred and scaled at the Laplace approximation of the deflections' likelihood
+    times the tube's priors (modulus and z), the wrinkle scale at the collapse
+    factor's median in the bracket; one plain score of every draw per node. The
+    brackets alone are integrated on the prior's nodes (c = 0, L = I): without the
+    deflections, the latents keep their prior.
+    """
+    S = p["modulus"].size
+    y = tip["y"][t_rows] if t_rows.size else np.zeros(0)
+    m, tau, sigma = np.log(p["modulus"]), p["modulus_scatter"], p["sigma"]
+    weighted = opts["weighted"]
+    scale = np.ones((S, 1))
+    if p["collapse_law"] == "load" and not (opts["hinge"] or opts["elastica"]):
+        lo = float(np.max(col["lo"][c_rows])) if c_rows.size else 0.0
+        hi = float(np.min(col["hi"][c_rows])) if c_rows.size else np.inf
+        cf, scat = p["collapse_factor"], p["collapse_scatter"]
+        with np.errstate(divide="ignore"):
+            z_lo = (np.log(lo) - np.log(cf)) / scat
+            z_hi = (np.log(max(hi, lo * (1 + 1e-9))) - np.log(cf)) / scat
+        z_med, _ = _cdf_nodes(z_lo, z_hi, 1)  # (S, 1): Gauss-Legendre's one node, the median
+        scale = smoothmax1(cf[:, None] * np.exp(scat[:, None] * z_med))
+
+    def mean(u, z):
+        tip_z, _ = heldout_eiv.shift_terms(tip, {}, dims, z, weighted)
+        if opts["elastica"]:
+            return _elastica_model(tip_z, t_rows, opts, params=p)(u)[0]
+        return _unit_deflection(tip_z, t_rows, scale, opts, params=p) * np.exp(-u)[:, None]
+
+    d = len(dims)
+
+    def scores(z):
+        parts = []
+        for k in range(z.shape[1]):
+            tip_k, col_k = heldout_eiv.shift_terms(tip, col, dims, z[:, k], weighted)
+            parts.append(_specimen_logp(p, tip_k, t_rows, col_k, c_rows, opts, nodes)[:2])
+        return parts
+
+    def integrate(z, log_w):
+        parts = scores(z)
+        return tuple(
+            special.logsumexp(np.stack([q[i] for q in parts], axis=-1) + log_w, axis=-1)
+            for i in range(2)
+        )
+
+    c, chol = heldout_eiv.laplace_centre(mean, y, sigma, m, tau, d)
+    first = None
+    if t_rows.size:  # the plain score at a few nodes: a quadratic fit re-centres them
+        z, log_w = heldout_eiv.hermite_nodes(c, chol, REFINE_NODES)
+        parts = np.stack([q[0] for q in scores(z)], axis=-1)
+        first = special.logsumexp(parts + log_w, axis=-1)
+        c, chol = heldout_eiv.refine(z, parts, c, chol)
+    joint, alone = integrate(*heldout_eiv.hermite_nodes(c, chol, eiv_nodes))
+    if first is not None and np.max(np.abs(joint - first)) > AGH_TOL:
+        # an integrand that no Gaussian fits (a straight tube's near-hinge spike and
+        # cliff under the scaled law): composite Gauss-Legendre in z over its support
+        if d > 1:
+            raise ValueError(
+                f"specimen {str(name)!r}: its {d} latent conditions give an integrand that "
+                f"adaptive Gauss-Hermite does not resolve (two rules differ by "
+                f"{float(np.max(np.abs(joint - first))):.3g} in log p, more than "
+                f"{AGH_TOL}); grouped cross-validation integrates such a tube in one latent "
+                "only (set radius_accuracy 0, or give its sweeps no pressure accuracy)"
+            )
+
+        def log_integrand(zv):  # log phi(z) g(z) at one z per draw
+            return scores(zv[:, None, None])[0][0] - 0.5 * zv**2
+
+        lo_z, hi_z = heldout_eiv.support(log_integrand, c[:, 0])
+        joint, alone = integrate(*heldout_eiv.legendre_nodes(lo_z, hi_z, DENSE_NODES, DENSE_PANELS))
+    if not c_rows.size:
+        return joint, alone, np.zeros(S)
+    z0, log_w0 = heldout_eiv.hermite_nodes(
+        np.zeros((S, d)), np.broadcast_to(np.eye(d), (S, d, d)), eiv_nodes
+    )
+    none = np.zeros(0, dtype=int)
+    col_alone = []
+    for k in range(z0.shape[1]):
+        tip_k, col_k = heldout_eiv.shift_terms(tip, col, dims, z0[:, k], weighted)
+        col_alone.append(_specimen_logp(p, tip_k, none, col_k, c_rows, opts, nodes)[2])
+    col_alone = special.logsumexp(np.stack(col_alone, axis=-1) + log_w0, axis=-1)
     return joint, alone, col_alone
 
 

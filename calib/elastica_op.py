@@ -41,7 +41,7 @@ from ..forward import elastica as _el
 from ..forward import universal as _universal
 from ..forward._validate import check_law
 
-__all__ = ["ElasticaTipOp", "elastica_deflection"]
+__all__ = ["ElasticaTipOp", "elastica_deflection", "elastica_values"]
 
 SMALL_ANGLE = _el.SMALL_ANGLE
 _THIRD_PI = 1.0 / (3.0 * math.pi)
@@ -78,6 +78,15 @@ def _evaluate(law: str, a: np.ndarray, beta: np.ndarray):
         da[big] = d["deflection_d_load_ratio"]
         db[big] = d["deflection_d_beta"]
     return y, da, db
+
+
+def elastica_values(load_ratio, beta, law: str = "comer"):
+    """(Y, dY/dA, dY/dbeta) as numpy arrays, the Op's own numbers (its ``perform``).
+
+    ``load_ratio`` A = Q L / (p R^3) and ``beta`` = p L / (E t) broadcast; the edges of
+    the module docstring apply (A <= 0 and tiny tip angles: the small-rotation beam).
+    """
+    return _evaluate(check_law(law), load_ratio, beta)
 
 
 class ElasticaTipOp(Op):

@@ -250,27 +250,6 @@ def test_hinge_and_scaled_differ_for_a_straight_tube_past_the_hinge(data):
     assert hinge["elpd_tip"] < scaled["elpd_tip"] - 10
 
 
-@pytest.mark.parametrize(
-    ("options", "match"),
-    [
-        ({"pressure_accuracy": 345.0}, "errors in variables"),
-        ({"radius_accuracy": 1e-4}, "errors in variables"),
-        ({"straight_near_hinge": "elastica"}, "straight_near_hinge='elastica' cannot be scored"),
-    ],
-)
-def test_heldout_score_refuses_what_it_cannot_score_exactly(data, options, match):
-    held = _subset(data, ["LDPE-everted-load-1"])
-    with pytest.raises(ValueError, match=match):
-        cv.heldout_score(hand_posterior("load", **options), held)
-
-
-def test_heldout_score_refuses_an_accuracy_column(data):
-    held = _subset(data, ["LDPE-everted-load-1"])
-    held = held.assign(pressure_accuracy=("obs", np.full(held.sizes["obs"], 345.0)))
-    with pytest.raises(ValueError, match="errors in variables"):
-        cv.heldout_score(hand_posterior("load"), held)
-
-
 def test_sharp_deflections_are_integrated_by_the_adaptive_nodes(data):
     """Noise 10 x smaller than the fit's: the peak in the modulus is narrow, yet 16 nodes
     agree with 64 (nodes on the prior alone would not)."""

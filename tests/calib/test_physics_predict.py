@@ -96,16 +96,3 @@ def test_the_weightless_only_inverses_refuse_a_weighted_run(run):
         contact.contact(
             run, 0.02, 0.3, 10e3, material="LDPE", construction="everted", radius=R, thickness=T
         )
-
-
-@pytest.mark.parametrize(
-    "settings",
-    [{"pressure_accuracy": 345.0}, {"radius_accuracy": 1e-4}, {"straight_near_hinge": "elastica"}],
-)
-def test_grouped_cross_validation_refuses_a_run_with_physics_options(settings):
-    from evertcal.calib.crossval import heldout_score
-
-    run = hand_run("load")
-    run.attrs["settings"] = json.dumps(run_settings(run).to_dict() | settings)
-    with pytest.raises(ValueError, match="cannot be scored by grouped cross-validation yet"):
-        heldout_score(run, run["evertcal_data"].to_dataset())
