@@ -64,12 +64,27 @@ The physics options, scored as the run fitted them
 - ``straight_near_hinge``: ``"scaled"`` (the default) is the wrinkle scale
   smoothmax(1, f_new) above; ``"hinge"`` is the plain law, s = 1 for every tube, so
   the deflections do not depend on f_new and the joint score is the deflections' times
-  the bracket probability. ``"elastica"`` is refused: its deflection does not scale as
-  1 / E, which the modulus quadrature relies on.
+  the bracket probability. ``"elastica"``: the tube's deflections are the elastica's,
+  y = L Y(Q L / (p R^3), p L / (E_new t)) with wrinkle scale 1 (as the model), which does
+  not scale as 1 / E: it is evaluated at every modulus node (the compiled solver,
+  vectorized over draws and nodes), the nodes centred by Gauss-Newton on the elastica's
+  own u-derivative -L beta dY/dbeta; the joint score under the load law is the
+  deflections' times the bracket probability, and the displacement law's ends are the
+  elastica's deflections at each node.
 - Discrepancy (``"hsgp"``): each draw's exp(delta_g(xi_L)) multiplies the deflections
   (:func:`evertcal.calib.draws.discrepancy_factor`), shared with the group.
-- Errors in variables (``pressure_accuracy``, ``radius_accuracy`` or a data column) are
-  refused: a new tube's own gauge offsets and radius error are not integrated out yet.
+- Errors in variables (``pressure_accuracy``, ``radius_accuracy`` or a data column): a
+  new tube's own gauge offset per sweep and radius error are new draws of their prior,
+  integrated out jointly with its modulus and collapse factor
+  (:mod:`evertcal.calib.heldout_eiv`): adaptive Gauss-Hermite in the latents (``eiv_nodes``
+  per latent, 8), centred and scaled by a Laplace approximation and re-fitted to the
+  plain score at 5 nodes per latent. Where the 5-node and the refined rule differ by
+  more than ``AGH_TOL`` (0.02 in log p) no Gaussian fits the integrand (a straight
+  tube's held loads beyond Q_max under the scaled law put a spike and a cliff in z
+  where the wrinkle scale meets 1): one latent is then integrated by Gauss-Legendre
+  (``DENSE_NODES``, 256) over its support, and more than one is refused. Refused too:
+  more than ``MAX_EIV_DIMS`` (3) latents per specimen, and errors in variables with a
+  discrepancy term (its xi_L would move with the latents).
 
 Not scored: marker deflections of profile and obstacle scenes, and tip slopes.
 They are left out of every held-out score (a marginal score of the rest, the

@@ -24,9 +24,9 @@ Quadrature: adaptive Gauss-Hermite, centred by Laplace
 ------------------------------------------------------
 A tube's deflections pin its offsets far inside their prior (the load-deflection
 curve's bend fixes xi_L = Q L / (p R^3), hence p): Gauss-Hermite nodes placed on
-the prior did not converge (10/20/40/80 nodes gave scores 1 nat apart on a
-straight LDPE tube). So the nodes are placed on a Gaussian approximation of the
-integrand, per draw:
+the prior converge slowly, or not at all (10/20/40/80 of them gave scores 1 nat
+apart on a straight LDPE tube, the hard case below). So the nodes are placed on a
+Gaussian approximation of the integrand, per draw:
 
 - theta = (u, z) with u = log E_new; Gauss-Newton steps (:func:`laplace_centre`) on
   sum_i log Normal(y_i | mu_i(u, z), sigma) + log Normal(u | m, tau) + log phi_d(z),
@@ -38,16 +38,30 @@ integrand, per draw:
   collapse scatter), and the quadrature integrates it.
 - The nodes are z_k = c + L x_k, x_k the probabilists' Gauss-Hermite tensor grid of
   ``eiv_nodes`` points per dimension, (c, L L^T) the mode and the z-block of the
-  inverse Gauss-Newton Hessian (the Gaussian approximation's marginal in z), and the
-  log weights log w_k - |x_k|^2 / 2 ... (:func:`hermite_nodes`):
+  inverse Gauss-Newton Hessian (the Gaussian approximation's marginal in z), with
+  weights from q = Normal(c, L L^T) (:func:`hermite_nodes`):
   int phi_d(z) g(z) dz = sum_k w_k |L| exp(|x_k|^2 / 2 - |z_k|^2 / 2) g(z_k).
   Without deflections the approximation is the prior (c = 0, L = I): plain
   Gauss-Hermite on the brackets' smooth dependence.
+- The deflections' Gaussian ignores how the collapse factor trades against the
+  offset, so it is re-fitted (:func:`refine`): log phi_d(z) + log g(z) at 5 such nodes
+  per latent, the exact plain scores, least-squares fitted by a quadratic, whose mode
+  and curvature place the final nodes.
+- Where the 5-node rule and the final one differ by more than 0.02 in log p, no
+  Gaussian fits the integrand. The case met: a straight tube whose held loads pass
+  Q_max under the scaled law has, in its pressure offset, a plateau, a spike of width
+  about 0.1 where the wrinkle scale smoothmax(1, f) flattens at f = 1, and a cliff just
+  beyond (80 nats over 0.4 in z). One latent is then integrated by Gauss-Legendre over
+  its support (:func:`support`: out from the centre to where the log integrand is 35
+  nats below its value there, within |z| <= 8; :func:`legendre_nodes`), 256 nodes
+  (128 were off by 5e-3 in log p, 256 and 512 agreed to 1e-5); more than one latent
+  is refused by the caller.
 
 Each node is one plain score of all draws at once (the draws stay the vectorized
-axis); the cost is about (eiv_nodes^d + a few) plain scores. A true pressure would
-be <= 0 only at a node far in the prior's tail (the model requires a_p < 0.2 p);
-it is clipped at 1 % of the recorded pressure there, where the integrand is nil.
+axis): about 5^d + eiv_nodes^d plain scores (and eiv_nodes^d of the brackets alone,
+on the prior's nodes), about 280 for a dense one (5 + 8 + 12 to find its support + 256). A true pressure would be <= 0 only
+at a node far in the prior's tail (the model requires a_p < 0.2 p); it is clipped at
+1 % of the recorded pressure there, where the integrand is nil.
 """
 
 from __future__ import annotations
@@ -56,7 +70,15 @@ import itertools
 
 import numpy as np
 
-__all__ = ["hermite_nodes", "laplace_centre", "latent_dims", "shift_terms"]
+__all__ = [
+    "hermite_nodes",
+    "laplace_centre",
+    "latent_dims",
+    "legendre_nodes",
+    "refine",
+    "shift_terms",
+    "support",
+]
 
 STEP = 1e-5  # finite-difference step in u = log E and in z (standard units)
 P_FLOOR = 0.01  # a node's true pressure is at least this fraction of the recorded one
