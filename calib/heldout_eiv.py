@@ -59,9 +59,10 @@ Gaussian approximation of the integrand, per draw:
 
 Each node is one plain score of all draws at once (the draws stay the vectorized
 axis): about 5^d + eiv_nodes^d plain scores (and eiv_nodes^d of the brackets alone,
-on the prior's nodes), about 280 for a dense one (5 + 8 + 12 to find its support + 256). A true pressure would be <= 0 only
-at a node far in the prior's tail (the model requires a_p < 0.2 p); it is clipped at
-1 % of the recorded pressure there, where the integrand is nil.
+on the prior's nodes), about 280 for a dense one (5 + 8, 12 to find its support,
+256). A true pressure would be <= 0 only at a node far in the prior's tail (the model
+requires a_p < 0.2 p); it is clipped at 1 % of the recorded pressure there, where the
+integrand is nil.
 """
 
 from __future__ import annotations
