@@ -14,9 +14,11 @@ or ``reports`` imports this package. One module per thing measured, each with a
 - :mod:`~evertcal.bench.sweep`: design-sweep scaling and memory on dask;
 - :mod:`~evertcal.bench.ops`: compile, logp+grad and sampling times of the Op
   layer (``measure()``), cold and warm.
+- :mod:`~evertcal.bench.heldout`: grouped CV's held-out score with errors in
+  variables and the elastica, per specimen x draw, against the plain score.
 """
 
 __all__ = ["NAMES"]
 
 #: The benchmarks, in the order ``make bench`` runs the cheap ones; ``evertcal bench`` offers these.
-NAMES = ("forward", "calibrate", "inference", "sweep", "ops")
+NAMES = ("forward", "calibrate", "inference", "sweep", "ops", "heldout")

@@ -71,6 +71,13 @@ def _cmd_bench(args) -> int:
             raise ValueError(f"--large must be >= 0 evaluations, got {large!r}")
         results = module.run(quick=args.quick, large=large or None, progress=progress)
         show = _print_sweep_bench
+    elif args.what == "heldout":
+        from ..bench import heldout as module
+
+        results = module.run(quick=args.quick, progress=progress)
+
+        def show(r):
+            print(module.format_table(r))
     else:
         from ..bench import ops as module
 
