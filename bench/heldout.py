@@ -61,9 +61,9 @@ def _noise(run, sigma: float = 0.002, seed: int = 2):
     return out
 
 
-def _time(fn) -> float:
+def _time(fn, *args) -> float:
     t0 = time.perf_counter()
-    fn()
+    fn(*args)
     return time.perf_counter() - t0
 
 
@@ -94,8 +94,8 @@ def run(quick: bool = False, progress=print) -> dict:
                 continue
             plain, other = [], []
             for _ in range(rounds):
-                plain.append(_time(lambda: cv.heldout_score(base, held)))
-                other.append(_time(lambda v=variant: cv.heldout_score(v, held)))
+                plain.append(_time(cv.heldout_score, base, held))
+                other.append(_time(cv.heldout_score, variant, held))
             p, o = float(np.median(plain)), float(np.median(other))
             rows.append(
                 {
