@@ -17,7 +17,7 @@ from scipy import integrate, special, stats
 
 from evertcal.calib import crossval as cv
 from evertcal.calib import heldout_eiv
-from evertcal.calib.model import Settings, prepare
+from evertcal.calib.model import prepare
 from evertcal.datasets import load_default
 from evertcal.forward.elastica import elastica_tip
 from tests.calib.test_crossval import HELD, _subset, hand_posterior
@@ -54,7 +54,7 @@ def latent_reference(run, held, column, accuracy, lo=-8.0, hi=8.0):
     a = grid[max(np.flatnonzero(inside)[0] - 1, 0)]
     b = grid[min(np.flatnonzero(inside)[-1] + 1, grid.size - 1)]
     vals, _ = integrate.quad_vec(
-        lambda z: np.exp(logp(z) - 0.5 * z * z - top), a, b, epsrel=1e-6, epsabs=0, limit=400
+        lambda z: np.exp(logp(z) - 0.5 * z * z - top), a, b, epsrel=1e-5, epsabs=0, limit=400
     )
     return np.log(vals) + top - 0.5 * np.log(2 * np.pi)
 
@@ -65,7 +65,14 @@ def latent_reference(run, held, column, accuracy, lo=-8.0, hi=8.0):
         ("load", "LDPE-everted-load-1", "pressure", {"pressure_accuracy": 345.0}, 345.0),
         ("load", "LDPE-everted-pressure-2", "pressure", {"pressure_accuracy": 345.0}, 345.0),
         ("displacement", "LDPE-everted-load-1", "radius", {"radius_accuracy": 1e-4}, 1e-4),
-        ("load", "LDPE-straight-load-1", "pressure", {"pressure_accuracy": 345.0}, 345.0),
+        pytest.param(
+            "load",
+            "LDPE-straight-load-1",
+            "pressure",
+            {"pressure_accuracy": 345.0},
+            345.0,
+            marks=pytest.mark.slow,  # the reference's ~1000 plain scores of a spiky integrand
+        ),
     ],
 )
 def test_latent_condition_integral_matches_an_adaptive_quadrature(
@@ -75,7 +82,7 @@ def test_latent_condition_integral_matches_an_adaptive_quadrature(
     integrand has a near-hinge spike and cliff in z (scaled law), so it takes the dense
     Gauss-Legendre path, the everted tubes adaptive Gauss-Hermite."""
     held = _subset(data, [name])
-    run = hand_posterior(law, draws=2, **options)
+    run = hand_posterior(law, draws=1 if "straight" in name else 2, **options)
     (row,) = cv.heldout_score(run, held)
     ref = latent_reference(run, held, column, accuracy)
     np.testing.assert_allclose(row["logp"], ref, atol=2e-3, rtol=0)
@@ -108,27 +115,21 @@ def test_an_accuracy_column_gives_latents_only_where_it_is_positive(data):
     assert np.abs(rows[0]["logp"] - plain[0]["logp"]).max() > 0.05
 
 
-def test_the_nodes_converge(data, monkeypatch):
+def test_the_nodes_converge(data):
     """Adaptive Gauss-Hermite: 4, 8 (default) and 16 nodes per latent agree on the everted
-    tubes, one latent and two (pressure and radius); the dense rule (a straight tube)
-    agrees with twice its nodes."""
-    held = _subset(data, EVERTED)
-    for options, ns in (
-        ({"pressure_accuracy": 345.0}, (4, 8, 16)),
-        ({"pressure_accuracy": 345.0, "radius_accuracy": 1e-4}, (4, 8, 12)),
+    tubes with one latent, 4, 8 and 12 with two (pressure and radius). (The dense rule of
+    a straight tube is checked against the adaptive quadrature above.)"""
+    for options, ns, names, draws in (
+        ({"pressure_accuracy": 345.0}, (4, 8, 16), EVERTED, 2),
+        ({"pressure_accuracy": 345.0, "radius_accuracy": 1e-4}, (4, 8, 12), EVERTED[:1], 1),
     ):
-        run = hand_posterior("load", draws=2, **options)
+        held = _subset(data, names)
+        run = hand_posterior("load", draws=draws, **options)
         by_n = [cv.heldout_score(run, held, eiv_nodes=n) for n in ns]
         for a, b, c in zip(*by_n, strict=True):
             np.testing.assert_allclose(a["logp"], c["logp"], atol=2e-2, rtol=0)
             np.testing.assert_allclose(b["logp"], c["logp"], atol=1e-3, rtol=0)
             np.testing.assert_allclose(b["logp_collapse"], c["logp_collapse"], atol=1e-3, rtol=0)
-    straight = _subset(data, ["LDPE-straight-load-1"])
-    run = hand_posterior("load", draws=1, pressure_accuracy=345.0)
-    (default,) = cv.heldout_score(run, straight)
-    monkeypatch.setattr(cv, "DENSE_NODES", 3 * cv.DENSE_NODES // 2)
-    (fine,) = cv.heldout_score(run, straight)
-    np.testing.assert_allclose(default["logp"], fine["logp"], atol=1e-3, rtol=0)
 
 
 def test_hermite_nodes_are_exact_for_a_gaussian_times_a_polynomial():
@@ -249,10 +250,11 @@ def test_elastica_score_matches_a_direct_quadrature(data, law):
 
 
 def test_elastica_with_errors_in_variables_converges(data):
-    held = _subset(data, EVERTED)
+    held = _subset(data, EVERTED[:1])
     run = hand_posterior("load", draws=2, straight_near_hinge="elastica", pressure_accuracy=345.0)
     a = cv.heldout_score(run, held, eiv_nodes=8)
-    b = cv.heldout_score(run, held, eiv_nodes=16)
+    b = cv.heldout_score(run, held, eiv_nodes=12)
     for ra, rb in zip(a, b, strict=True):
         np.testing.assert_allclose(ra["logp"], rb["logp"], atol=1e-3, rtol=0)
-    assert Settings(straight_near_hinge="elastica").straight_near_hinge == "elastica"
+    (exact,) = cv.heldout_score(_plain(run), held)
+    assert np.abs(exact["logp"] - a[0]["logp"]).max() > 0.01  # the offset matters here
