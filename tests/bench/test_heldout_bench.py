@@ -1,0 +1,17 @@
+"""bench heldout: the ratio of the held-out score's cost to the plain score's."""
+
+import json
+
+from evertcal.bench import heldout
+
+
+def test_quick_run_times_an_option_against_the_plain_score(monkeypatch):
+    monkeypatch.setattr(heldout, "SPECIMENS", ("LDPE-everted-load-1",))
+    monkeypatch.setattr(heldout, "OPTIONS", {"pressure": heldout.OPTIONS["pressure"]})
+    res = heldout.run(quick=True, progress=lambda m: None)
+    json.dumps(res)  # JSON-ready
+    (row,) = res["rows"]
+    assert row["specimen"] == "LDPE-everted-load-1" and row["option"] == "pressure"
+    assert row["ratio"] > 1  # one latent: several plain scores per score
+    assert row["ratio"] == row["option_s_per_specimen_draw"] / row["plain_s_per_specimen_draw"]
+    assert f"{row['ratio']:.1f}" in heldout.format_table(res)
