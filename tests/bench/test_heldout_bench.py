@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from evertcal.bench import heldout
 
 
@@ -13,5 +15,6 @@ def test_quick_run_times_an_option_against_the_plain_score(monkeypatch):
     (row,) = res["rows"]
     assert row["specimen"] == "LDPE-everted-load-1" and row["option"] == "pressure"
     assert row["ratio"] > 1  # one latent: several plain scores per score
-    assert row["ratio"] == row["option_s_per_specimen_draw"] / row["plain_s_per_specimen_draw"]
+    per_draw = row["option_s_per_specimen_draw"] / row["plain_s_per_specimen_draw"]
+    assert row["ratio"] == pytest.approx(per_draw, rel=1e-12)
     assert f"{row['ratio']:.1f}" in heldout.format_table(res)
