@@ -18,7 +18,6 @@ refused, and that row records the refusal).
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from datetime import UTC, datetime
@@ -38,9 +37,10 @@ OPTIONS = {
 
 def _with(run, options: dict):
     from ..calib.fit import run_settings
+    from ..jsonout import dumps
 
     out = run.copy()
-    out.attrs["settings"] = json.dumps(run_settings(run).to_dict() | options)
+    out.attrs["settings"] = dumps(run_settings(run).to_dict() | options, indent=None)
     return out
 
 
