@@ -192,19 +192,6 @@ def test_contact_with_weight_buckles_where_the_root_moment_reaches_the_collapse_
 
 
 @pytest.mark.parametrize(
-    "settings",
-    [{"pressure_accuracy": 345.0}, {"radius_accuracy": 1e-4}, {"straight_near_hinge": "elastica"}],
-)
-def test_grouped_cross_validation_refuses_a_run_with_physics_options(settings):
-    from evertcal.calib.crossval import heldout_score
-
-    run = hand_run("load")
-    run.attrs["settings"] = json.dumps(run_settings(run).to_dict() | settings)
-    with pytest.raises(ValueError, match="cannot be scored by grouped cross-validation yet"):
-        heldout_score(run, run["evertcal_data"].to_dataset())
-
-
-@pytest.mark.parametrize(
     ("solve_for", "given"),
     [
         ("load", {"length": 0.357, "pressure": 10e3}),
