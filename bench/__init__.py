@@ -15,10 +15,12 @@ or ``reports`` imports this package. One module per thing measured, each with a
 - :mod:`~evertcal.bench.ops`: compile, logp+grad and sampling times of the Op
   layer (``measure()``), cold and warm;
 - :mod:`~evertcal.bench.refit`: refits through one compiled model
-  (:mod:`evertcal.calib.refit`) against compiling every fit.
+  (:mod:`evertcal.calib.refit`) against compiling every fit;
+- :mod:`~evertcal.bench.heldout`: grouped CV's held-out score with errors in
+  variables and the elastica, per specimen x draw, against the plain score.
 """
 
 __all__ = ["NAMES"]
 
 #: The benchmarks, in the order ``make bench`` runs the cheap ones; ``evertcal bench`` offers these.
-NAMES = ("forward", "calibrate", "inference", "sweep", "ops", "refit")
+NAMES = ("forward", "calibrate", "inference", "sweep", "ops", "refit", "heldout")

@@ -244,11 +244,12 @@ def _kept_results(folder, config: dict, log, say) -> dict:
     from pathlib import Path
 
     from ..atomic import atomic_path
+    from ..jsonout import dumps
 
     path = folder / "design_study_config.json"
     if path.exists() and log.exists() and log.stat().st_size:
         saved = json.loads(path.read_text())
-        if saved != json.loads(json.dumps(config)):
+        if saved != json.loads(dumps(config)):
             raise ValueError(
                 f"{folder} holds a design study of another configuration ({saved}); "
                 "give another output folder"
@@ -262,7 +263,7 @@ def _kept_results(folder, config: dict, log, say) -> dict:
                 say(f"ignoring a partial line of {log}")
         return kept
     with atomic_path(path) as tmp:
-        Path(tmp).write_text(json.dumps(config, indent=1))
+        Path(tmp).write_text(dumps(config))
     log.write_text("")
     return {}
 
