@@ -11,7 +11,8 @@ Terms, each built only when its observables are present:
     (``noise_groups = "material"``).
 ``slope``
     Tip slopes, where a ``tip_slope`` column gives them: Normal around
-    Q L^2 / (2 pi E_s t R^3) g(xi_L / s_s) with noise ``sigma_slope``.
+    Q L^2 / (2 pi E_s t R^3) g(xi_L / s_s) with noise ``sigma_slope`` (with
+    ``self_weight = "data"``, slope(Q, w) - slope(0, w) at pressure p s_s).
 ``marker``
     Marker deflections of the profile scene (known load) and of the obstacle
     scene (unknown load: one latent root variable per imposed displacement,
@@ -738,7 +739,12 @@ def build_model(data: ModelData, settings: Settings, functions=None, *, refit: b
                 / (2 * np.pi * e_s[d["spec"]] * d["thickness"] * d["radius"] ** 3)
             )
             sigma_t = PRIORS["sigma_slope"].pymc("sigma_slope")
-            mu = pref * slope_factor(zeta, law)
+            if weighted:  # slope(Q, w) - slope(0, w) at pressure p s (calib/physics.py)
+                sp = d["spec"]
+                cond = (d[k] for k in ("load", "length", "pressure", "radius", "thickness"))
+                mu = physics.weighted_slope_mean(*cond, d["weight"], e_s[sp], scale_s[sp], law)
+            else:
+                mu = pref * slope_factor(zeta, law)
             mu = discrepancy(mu, d["load"], d["length"], d["pressure"], d["radius"], d["spec"])
             observe("slope", mu, sigma_t, d["y"], "slope_obs", "slope")
 

@@ -62,9 +62,11 @@ rebuilds it from the saved settings and data of a run written before it existed.
 The geometry entry reads ``Settings.straight_near_hinge``; the discrepancy entry
 reads ``Settings.discrepancy`` when that option exists.
 
-The slope, profile-marker and obstacle terms are weightless only: a dataset
-with w > 0 on their rows raises ``ValueError`` under ``"data"`` rather than
-fitting them with the wrong physics.
+The tip-slope term takes the weight as the tip deflection does: slope(Q, w) -
+slope(0, w) = p s L / (E t) G(A / s, B / s), the slope integral of the same Op
+(:func:`weighted_slope_mean`). The profile-marker and obstacle terms are
+weightless only: a dataset with w > 0 on their rows raises ``ValueError`` under
+``"data"`` rather than fitting them with the wrong physics.
 
 Beyond the hinge the deflection is capped as the weightless model's is: where the
 root moment reaches XI_CAP pi p R^3 / pi (of the scaled law) it is evaluated at the
@@ -102,17 +104,17 @@ def weighted_data(data, settings):
     """
     if settings.self_weight == "off":
         return data
-    for name, term in (("slope", data.slope), ("profile", data.profile)):
+    for name, term in (("profile", data.profile),):
         if term and np.any(term["weight"] > 0):
             raise ValueError(
-                f"self_weight='data' covers the sweep tip deflections and the collapse "
+                f"self_weight='data' covers the tip deflections and slopes and the collapse "
                 f"brackets; the {name} term's rows have weight_per_length > 0 "
                 f"(up to {float(term['weight'].max())!r} N/m), which that term does not "
                 "model: leave those rows out, or use self_weight='off'"
             )
     if data.obstacle and np.any(data.obstacle["weight"] > 0):
         raise ValueError(
-            "self_weight='data' covers the sweep tip deflections and the collapse "
+            "self_weight='data' covers the tip deflections and slopes and the collapse "
             "brackets; the obstacle term's rows have weight_per_length > 0, which that "
             "term does not model: leave those rows out, or use self_weight='off'"
         )

@@ -154,6 +154,31 @@ def test_weighted_logp_gradient_equals_finite_differences(weighted):
         assert fd == pytest.approx(grad @ u, rel=1e-5, abs=1e-3)
 
 
+def test_weighted_slope_term_equals_forward_with_weight(weighted):
+    # tip slopes on the load sweeps' rows (the bundled data have none): the term's mean is
+    # the forward model's weighted slope, read from the sagging tube, at pressure p s
+    ds = weighted.copy()
+    rows = ds["scene"].values.astype(str) == "load_sweep"
+    rng = np.random.default_rng(4)
+    ds["tip_slope"] = ("obs", np.where(rows, rng.uniform(0.01, 0.2, rows.size), np.nan))
+    data = prepare(ds)
+    model = build_model(data, Settings(self_weight="data"))
+    point = _point(model)
+    f_s, log_e, sigma_t = _values(
+        model, ["specimen_collapse_factor", "specimen_log_modulus", "sigma_slope"], point
+    )
+    scale = 1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH)
+    d, sp = data.slope, data.slope["spec"]
+    assert d["n"] == int(rows.sum() - np.sum(rows & ds["collapsed"].values)) and np.all(d["weight"])
+    cond = (d["load"], d["length"], d["pressure"] * scale[sp], d["radius"], d["thickness"])
+    mu = forward.tip_slope(*cond, np.exp(log_e[sp]), weight_per_length=d["weight"])
+    logps = model.point_logps(point, round_vals=14)
+    want = stats.norm.logpdf(d["y"], mu, sigma_t).sum()
+    np.testing.assert_allclose(logps["slope"], want, rtol=1e-10)
+    light = stats.norm.logpdf(d["y"], forward.tip_slope(*cond, np.exp(log_e[sp])), sigma_t)
+    assert abs(light.sum() - want) > 1.0  # the weight moves the term
+
+
 def test_weighted_markers_are_refused(weighted):
     ds = load_default()
     prof = ds.isel(obs=np.flatnonzero(ds["scene"].values == "profile")).copy()
