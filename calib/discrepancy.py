@@ -30,15 +30,18 @@ on those tubes, not of one tube (:mod:`evertcal.calib.draws`).
 
 *Form.* A Hilbert-space approximate GP (Solin and Saerkkae 2020, Stat. Comput. 30,
 419; Riutort-Mayol et al. 2023, Stat. Comput. 33, 17) with a squared-exponential
-kernel, in PyMC's linearised form (``pm.gp.HSGP.prior_linearized``):
+kernel of fixed amplitude and lengthscale, in PyMC's linearised form
+(``pm.gp.HSGP.prior_linearized``):
 
-    delta_g(x) = sum_j (phi_j(x) - mean_g phi_j) sqrt(S(omega_j; eta_g, ell)) beta_gj,
+    delta_g(x) = sum_j (phi_j(x) - mean_g phi_j) sqrt(S(omega_j; eta, ell)) beta_gj,
     phi_j(x) = sin(omega_j (x - centre + B)) / sqrt(B),   omega_j = j pi / (2 B),
     S(omega; eta, ell) = eta^2 sqrt(2 pi) ell exp(-ell^2 omega^2 / 2),   beta_gj ~ N(0, 1)
 
 on the box [centre - B, centre + B] around the tip data's xi range (B = c times its
-half-width); m and c are PyMC's ``approx_hsgp_hyperparams`` for that range and the
-lengthscale prior's 1 % and 99 % quantiles.
+half-width), with m and c from Riutort-Mayol et al.'s rules for ell (:func:`basis_size`:
+m = 5, c = 4.8). The coefficients are the only variables: a ridge (Gaussian) prior on
+a fixed smooth basis, so delta is a priori a GP of known covariance, and the
+posterior is as Gaussian as the likelihood makes it.
 
 *Identifiability.* The modulus shifts log y by a constant, so each basis function is
 centred over its group's tip observations (mean_g phi_j above): delta_g has mean
@@ -49,28 +52,41 @@ modulus is such a constant, so an observation is centred over its own specimen's
 tip data instead (mean_s phi_j; a specimen without tip data keeps its group's
 centring): delta then describes how the deflection departs from the law along a
 sweep, and the specimens' levels stay their moduli's. Centred per group only, delta
-took up the tube-to-tube scatter between sweeps of different xi ranges (bundled
-data: amplitudes 0.15-0.26 without specimen moduli, against 0.03-0.08 centred per
-specimen, for data that have no discrepancy). The posterior's grid function is
+took up the tube-to-tube scatter between sweeps of different xi ranges (bundled data,
+under the former prior below: amplitudes 0.15-0.26 without specimen moduli, against
+0.03-0.08 centred per specimen, for data that have no discrepancy). The posterior's grid function is
 centred per group either way.
 
-*Sampling.* On data the law describes (the bundled data) the amplitudes go to
-about 0 and NUTS meets the product eta beta: 2 chains x (500 + 500) gave 69
-divergences in 1000 draws and 135 leapfrog steps per draw (15 without the term; R-hat
-1.011, bulk ESS 159), and 5.3 times the wall time; a centred beta ~ N(0, eta sqrt S)
-did not mix at all (R-hat 3.4). Each gradient costs 1.4 times the model's without
-the term. On data with a discrepancy of the size planted in the tests (one modulus
-per material) it samples well (1-14 divergences in 800 draws, 1.3 times the wall
-time). Check the diagnostics of a run with the term.
+*Priors, and why they are fixed.* The amplitude eta = 0.2 / z_0.975 = 0.102: a misfit
+of 20 % at a given xi_L (the size of the seed's 14-17 % curvature errors) has prior
+probability 5 %. The lengthscale ell = 0.75 Delta, Delta the tip data's xi range
+(between the mode 0.70 and the median 0.81 of the former prior below): a
+discrepancy that wiggles within one sweep would fit the noise; one that varies over
+the range of the data is a misfit of the law's shape. Kennedy and O'Hagan themselves
+fixed the discrepancy's hyperparameters at estimates rather than integrate over
+them. Here fixing them is what lets the term sample where the data need none:
 
-*Priors.* The amplitude is a penalised-complexity prior (Simpson et al. 2017, Stat.
-Sci. 32, 1): eta_g ~ Exponential(lambda) with P(eta_g > 0.2) = 0.05, shrinking
-towards "the law is right" and allowing about 20 % misfits, the size of the seed's
-14-17 % curvature errors. The lengthscale, shared by the groups, is
-ell / Delta ~ InverseGamma(9, 7), Delta the tip data's xi range: P(ell < 0.4 Delta) =
-P(ell > 2 Delta) = 0.01. Its left tail is what keeps delta smooth: a discrepancy
-that wiggles within one sweep would fit the noise; one that varies over the range
-of the data is a misfit of the law's shape.
+- Before (eta_g ~ Exponential with P(eta_g > 0.2) = 0.05 per group, ell / Delta ~
+  InverseGamma(9, 7) shared, m = 27 and c = 12.8 from that prior's 1 % and 99 %
+  quantiles): on the bundled data, which the law fits, the amplitudes went to about 0
+  and NUTS met the product eta beta, a funnel. nutpie, 2 chains x (1000 + 1000):
+  98 divergences in 2000 draws, 30 leapfrog steps per draw (15 without the term),
+  min bulk ESS 166 (the lengthscale), max R-hat 1.013. A centred beta ~ N(0, eta
+  sqrt S) did not mix at all (R-hat 3.4, 2 x 500).
+- The basis is not the cause: with ell fixed at 0.75 Delta (m = 5) and the
+  per-group PC amplitude kept, the same run gave 52 divergences, 25 steps per draw,
+  R-hat 1.019 and min bulk ESS 208, both at the amplitude.
+- Fixed eta and ell (this form): 0 divergences, 15 steps per draw as without the
+  term, max R-hat 1.011 and min bulk ESS 434, both of parameters the model without
+  the term has (1.012 and 373 there); moduli means within 0.2 % of the run without.
+
+What is given up: the data cannot shrink delta's prior towards 0 or widen it. Where
+the data are informative (every group's sweeps) delta's posterior is theirs; where
+they are not, its band is the prior's +-20 %, which is the honest statement of how
+far the law may be off there. On data with a planted discrepancy of +-0.17 it is
+recovered within its band, and the moduli are covered
+(``tests/calib/test_discrepancy_recovery.py``). Each gradient costs about 1.5 times
+the model's without the term.
 
 *Outside the data.* delta is evaluated at xi clipped to the tip data's range: beyond
 it a prediction carries the edge value (the basis reflects at the box's walls, and
@@ -89,23 +105,24 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
+    "AMPLITUDE",
     "AMPLITUDE_TAIL",
     "AMPLITUDE_UPPER",
     "DISCREPANCIES",
     "GRID_POINTS",
-    "LENGTHSCALE_ALPHA",
-    "LENGTHSCALE_BETA",
+    "LENGTHSCALE",
     "Basis",
+    "basis_size",
     "build_basis",
     "interpolate_delta",
 ]
 
 DISCREPANCIES = ("none", "hsgp")
-AMPLITUDE_UPPER = 0.2  # log scale: a 20 % misfit of the deflection ...
-AMPLITUDE_TAIL = 0.05  # ... has prior probability 5 % of being exceeded (PC prior)
-LENGTHSCALE_ALPHA = 9.0  # ell / Delta ~ InverseGamma(alpha, beta): 1 % below 0.4,
-LENGTHSCALE_BETA = 7.0  # 1 % above 2 (to two digits)
-LENGTHSCALE_QUANTILES = (0.01, 0.99)  # the range m and c are chosen for
+AMPLITUDE_UPPER = 0.2  # log scale: a 20 % misfit of the deflection at a given xi_L ...
+AMPLITUDE_TAIL = 0.05  # ... has prior probability 5 % of being exceeded (two-sided)
+AMPLITUDE = AMPLITUDE_UPPER / 1.959963984540054  # eta = 0.2 / z_0.975, the GP's sd
+LENGTHSCALE = 0.75  # ell / Delta, fixed: between the former InverseGamma(9, 7)'s mode and median
+BOX_FACTOR, BASIS_FACTOR = 3.2, 1.75  # Riutort-Mayol et al. (2023), squared exponential
 GRID_POINTS = 41  # the posterior's delta grid; linear interpolation error < 1e-3 eta
 
 
@@ -132,6 +149,11 @@ class Basis:
         """Delta, the tip data's xi range (the lengthscale's unit)."""
         return self.xi_max - self.xi_min
 
+    @property
+    def lengthscale(self) -> float:
+        """The fixed lengthscale, ell = LENGTHSCALE Delta."""
+        return LENGTHSCALE * self.span
+
     def phi(self, xi) -> np.ndarray:
         """Eigenfunctions sin(omega_j (x - centre + B)) / sqrt(B), x = clip(xi); shape (..., m)."""
         x = np.clip(np.asarray(xi, dtype=np.float64), self.xi_min, self.xi_max)
@@ -154,13 +176,16 @@ class Basis:
         )
 
 
-def lengthscale_range(span: float) -> tuple[float, float]:
-    """The lengthscale prior's 1 % and 99 % quantiles for a data range ``span``."""
-    from scipy import stats
+def basis_size(span: float, lengthscale: float) -> tuple[int, float]:
+    """(m, c) for a squared-exponential HSGP of ``lengthscale`` over a range ``span``.
 
-    d = stats.invgamma(LENGTHSCALE_ALPHA, scale=LENGTHSCALE_BETA * span)
-    lo, hi = d.ppf(LENGTHSCALE_QUANTILES)
-    return float(lo), float(hi)
+    Riutort-Mayol et al. (2023), eqs. 14-15 with PyMC's ``approx_hsgp_hyperparams``
+    constants: c = max(3.2 ell / S, 1.2) and m = floor(1.75 c S / ell), S = span / 2.
+    For ell = 0.75 span: c = 4.8 and m = 5.
+    """
+    half = 0.5 * span
+    c = max(BOX_FACTOR * lengthscale / half, 1.2)
+    return int(BASIS_FACTOR * c * half / lengthscale), float(c)
 
 
 def build_basis(
@@ -174,8 +199,6 @@ def build_basis(
     specimen as well (``unit_means``; a specimen without tip observations keeps its
     group's centring): for a model with a modulus per specimen, whose constants those are.
     """
-    from pymc.gp.hsgp_approx import approx_hsgp_hyperparams
-
     xi = np.asarray(xi, dtype=np.float64)
     if xi.size < 2 or not np.all(np.isfinite(xi)) or np.ptp(xi) <= 0:
         raise ValueError(
@@ -184,7 +207,7 @@ def build_basis(
             + (f" spanning [{xi.min():.3g}, {xi.max():.3g}]" if xi.size else "")
         )
     lo, hi = float(xi.min()), float(xi.max())
-    m, c = approx_hsgp_hyperparams([lo, hi], list(lengthscale_range(hi - lo)), "expquad")
+    m, c = basis_size(hi - lo, LENGTHSCALE * (hi - lo))
     basis = Basis(
         centre=0.5 * (lo + hi),
         half_width=c * 0.5 * (hi - lo),
@@ -222,15 +245,11 @@ def add_to_model(basis: Basis, coords_model):
 
     coords_model.add_coord("discrepancy_basis", np.arange(basis.m))
     coords_model.add_coord("discrepancy_xi", basis.grid())
-    lam = -math.log(AMPLITUDE_TAIL) / AMPLITUDE_UPPER
-    eta = pm.Exponential("discrepancy_amplitude", lam, dims=("material", "construction"))
-    ell = pm.InverseGamma(
-        "discrepancy_lengthscale", LENGTHSCALE_ALPHA, LENGTHSCALE_BETA * basis.span
-    )
     beta = pm.Normal(
         "discrepancy_coef", 0.0, 1.0, dims=("material", "construction", "discrepancy_basis")
     )
-    weights = beta * basis.sqrt_psd(eta[..., None], ell, module=pt)  # (M, C, m)
+    # fixed amplitude and lengthscale: the basis's prior scales are constants
+    weights = beta * basis.sqrt_psd(AMPLITUDE, basis.lengthscale)  # (M, C, m)
     n_mat, n_con = basis.means.shape[:2]
     groups = n_mat * n_con
     w = weights.reshape((groups, basis.m))

@@ -63,20 +63,18 @@ def test_on_with_zero_coefficients_is_todays_model_plus_its_priors(data):
     a, b = off.point_logps(shared, round_vals=20), on.point_logps(point, round_vals=20)
     for term in ("tip", "marker", "specimen_collapse_prior"):
         np.testing.assert_allclose(b[term], a[term], rtol=RTOL)
-    assert set(b) - set(a) == {
-        "discrepancy_amplitude",
-        "discrepancy_lengthscale",
-        "discrepancy_coef",
-    }
+    # the coefficients are the term's only variables: its amplitude and lengthscale are fixed
+    assert set(b) - set(a) == {"discrepancy_coef"}
+    assert {v.name for v in on.free_RVs} - {v.name for v in off.free_RVs} == {"discrepancy_coef"}
 
 
-def _delta_twin(data, point_values, m, c_box, by_specimen):
+def _delta_twin(data, beta, m, c_box, by_specimen):
     """delta at the tip observations from PyMC's own HSGP pieces, centred per group or
     per specimen (the constants of the moduli the model has)."""
-    eta, ell, beta = point_values
     d = data.tip
     xi = d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3)
     mat, con = data.spec_material[d["spec"]], data.spec_construction[d["spec"]]
+    ell = dc.LENGTHSCALE * np.ptp(xi)
     gp = pm.gp.HSGP(m=[m], c=c_box, cov_func=pm.gp.cov.ExpQuad(1, ls=ell))
     phi, sqrt_psd = gp.prior_linearized(xi[:, None])
     phi, sqrt_psd = phi.eval(), sqrt_psd.eval()  # sqrt_psd at unit amplitude
@@ -87,7 +85,7 @@ def _delta_twin(data, point_values, m, c_box, by_specimen):
             units = [d["spec"] == s for s in np.unique(d["spec"][g])] if by_specimen else [g]
             for u in units:
                 centred = phi[u] - phi[u].mean(axis=0)
-                out[u] = centred @ (eta[i, k] * sqrt_psd * beta[i, k])
+                out[u] = centred @ (dc.AMPLITUDE * sqrt_psd * beta[i, k])
     return out, xi, mat, con
 
 
@@ -95,15 +93,8 @@ def _delta_twin(data, point_values, m, c_box, by_specimen):
 def test_tip_term_equals_a_twin_built_from_pymcs_hsgp(data, by_specimen):
     model = build_model(data, Settings(discrepancy="hsgp", specimen_modulus=by_specimen))
     point = _random_point(model, 7)
-    names = (
-        "discrepancy_amplitude",
-        "discrepancy_lengthscale",
-        "discrepancy_coef",
-        "specimen_collapse_factor",
-        "sigma",
-        "modulus",
-    )
-    eta, ell, beta, f_s, sigma, modulus = _values(model, names, point)
+    names = ("discrepancy_coef", "specimen_collapse_factor", "sigma", "modulus")
+    beta, f_s, sigma, modulus = _values(model, names, point)
     if by_specimen:
         (log_e,) = _values(model, ("specimen_log_modulus",), point)
     else:
@@ -111,12 +102,13 @@ def test_tip_term_equals_a_twin_built_from_pymcs_hsgp(data, by_specimen):
     m = model.coords["discrepancy_basis"].__len__()
     d = data.tip
     xi = d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3)
-    lo, hi = dc.lengthscale_range(np.ptp(xi))
+    ell = dc.LENGTHSCALE * np.ptp(xi)
+    # PyMC's rule for a lengthscale range [ell, ell (1 + 1e-9)]: the fixed ell's m and c
     m_ref, c_ref = pm.gp.hsgp_approx.approx_hsgp_hyperparams(
-        [xi.min(), xi.max()], [lo, hi], "expquad"
+        [xi.min(), xi.max()], [ell, ell * (1 + 1e-9)], "expquad"
     )
     assert m == m_ref
-    delta, xi, mat, con = _delta_twin(data, (eta, ell, beta), m, c_ref, by_specimen)
+    delta, xi, mat, con = _delta_twin(data, beta, m, c_ref, by_specimen)
     # the discrepancy is orthogonal to the moduli's constants: over each specimen's data
     # (or each group's, with one modulus per material)
     units = d["spec"] if by_specimen else mat * 2 + con
@@ -143,11 +135,7 @@ def test_the_grid_deterministic_is_the_same_function(data):
     """The posterior's delta grid equals the basis evaluated there (what predictions read)."""
     model = build_model(data, Settings(discrepancy="hsgp"))
     point = _random_point(model, 11)
-    eta, ell, beta, grid_delta = _values(
-        model,
-        ("discrepancy_amplitude", "discrepancy_lengthscale", "discrepancy_coef", "discrepancy"),
-        point,
-    )
+    beta, grid_delta = _values(model, ("discrepancy_coef", "discrepancy"), point)
     d = data.tip
     xi = d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3)
     sp = d["spec"]
@@ -158,7 +146,7 @@ def test_the_grid_deterministic_is_the_same_function(data):
     np.testing.assert_allclose(grid, np.linspace(xi.min(), xi.max(), dc.GRID_POINTS))
     for i in range(len(data.materials)):
         for k in range(2):
-            w = beta[i, k] * basis.sqrt_psd(eta[i, k], ell)
+            w = beta[i, k] * basis.sqrt_psd(dc.AMPLITUDE, dc.LENGTHSCALE * np.ptp(xi))
             np.testing.assert_allclose(
                 grid_delta[i, k], basis.centred(grid, i, k) @ w, rtol=1e-12, atol=1e-14
             )
@@ -180,33 +168,44 @@ def test_basis_is_pymcs_laplacian_eigenbasis():
 
 
 def test_priors_are_the_documented_ones():
-    lam = -np.log(dc.AMPLITUDE_TAIL) / dc.AMPLITUDE_UPPER
-    amp = stats.expon(scale=1 / lam)
-    np.testing.assert_allclose(amp.sf(0.2), 0.05, rtol=1e-12)  # PC prior: P(eta > 0.2) = 5 %
-    span = 2.0
-    ell = stats.invgamma(dc.LENGTHSCALE_ALPHA, scale=dc.LENGTHSCALE_BETA * span)
-    # "bounded below by the data's range": 1 % below 0.4 Delta, 1 % above 2 Delta (2 digits)
-    assert abs(ell.cdf(0.4 * span) - 0.01) < 0.003
-    assert abs(ell.sf(2.0 * span) - 0.01) < 0.003
-    lo, hi = dc.lengthscale_range(span)
-    np.testing.assert_allclose(ell.cdf([lo, hi]), [0.01, 0.99], rtol=1e-9)
+    # a 20 % misfit at a given xi_L has prior probability 5 % (two-sided), before centring
+    np.testing.assert_allclose(2 * stats.norm.sf(0.2 / dc.AMPLITUDE), 0.05, rtol=1e-12)
+    # the fixed lengthscale lies between the mode, beta / (alpha + 1), and the median of
+    # the former ell / Delta ~ InverseGamma(9, 7)
+    assert 7.0 / 10.0 <= dc.LENGTHSCALE <= stats.invgamma(9.0, scale=7.0).median()
+    # Riutort-Mayol et al.'s m and c for one lengthscale: PyMC's own rule
+    for span, ell in ((2.0, 1.5), (2.68, 0.75 * 2.68), (1.0, 0.1)):
+        want = pm.gp.hsgp_approx.approx_hsgp_hyperparams(
+            [0.0, span], [ell, ell * (1 + 1e-12)], "expquad"
+        )
+        m, c = dc.basis_size(span, ell)
+        assert m == want[0]
+        np.testing.assert_allclose(c, want[1], rtol=1e-9)
+    # by hand: S = 1, c = 3.2 x 1.5 / 1 = 4.8, m = floor(1.75 x 4.8 / 1.5) = floor(5.6) = 5
+    m, c = dc.basis_size(2.0, 1.5)
+    assert m == 5
+    np.testing.assert_allclose(c, 4.8, rtol=1e-12)
 
 
-def test_model_priors_equal_scipy(data):
+def test_the_prior_of_delta_is_the_stated_gp(data):
+    """The coefficients' log-density is N(0, 1); delta's prior covariance is the SE kernel's
+    (HSGP approximation, uncentred) at the fixed eta and ell, to a few per cent."""
     model = build_model(data, Settings(discrepancy="hsgp"))
     point = _random_point(model, 3)
-    eta, ell = _values(model, ("discrepancy_amplitude", "discrepancy_lengthscale"), point)
-    d = data.tip
-    span = np.ptp(d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3))
     logps = model.point_logps(point, round_vals=20)
-    lam = -np.log(dc.AMPLITUDE_TAIL) / dc.AMPLITUDE_UPPER
-    # the log-transforms' Jacobians: log eta and log ell are the value variables
-    want = stats.expon(scale=1 / lam).logpdf(eta).sum() + np.log(eta).sum()
-    np.testing.assert_allclose(logps["discrepancy_amplitude"], want, rtol=RTOL)
-    ig = stats.invgamma(dc.LENGTHSCALE_ALPHA, scale=dc.LENGTHSCALE_BETA * span)
-    np.testing.assert_allclose(
-        logps["discrepancy_lengthscale"], ig.logpdf(ell) + np.log(ell), rtol=RTOL
+    want = stats.norm.logpdf(point["discrepancy_coef"]).sum()
+    np.testing.assert_allclose(logps["discrepancy_coef"], want, rtol=RTOL)
+    d = data.tip
+    xi = d["load"] * d["length"] / (d["pressure"] * d["radius"] ** 3)
+    sp = d["spec"]
+    basis = dc.build_basis(
+        xi, data.spec_material[sp], data.spec_construction[sp], len(data.materials), 2
     )
+    x = np.linspace(xi.min(), xi.max(), 7)
+    phi = basis.phi(x) * basis.sqrt_psd(dc.AMPLITUDE, basis.lengthscale)
+    ell = dc.LENGTHSCALE * np.ptp(xi)
+    exact = dc.AMPLITUDE**2 * np.exp(-0.5 * (x[:, None] - x[None, :]) ** 2 / ell**2)
+    np.testing.assert_allclose(phi @ phi.T, exact, atol=0.03 * dc.AMPLITUDE**2)
 
 
 def test_bad_settings_and_data_are_refused(ds, data):
