@@ -252,28 +252,22 @@ def add_to_model(basis: Basis, coords_model):
     weights = beta * basis.sqrt_psd(AMPLITUDE, basis.lengthscale)  # (M, C, m)
     n_mat, n_con = basis.means.shape[:2]
     groups = n_mat * n_con
-    w = weights.reshape((groups, basis.m))
-    # delta_g(x) = phi(x) . w_g - mean_g . w_g: dense products, no per-row gather of w
-    shift = (basis.means.reshape(groups, basis.m) * w).sum(axis=-1)  # (G,)
+    flat = weights.reshape((groups * basis.m,))  # index g m + j, g = material n_con + con
 
     def delta(xi, material, construction, specimen=None):
+        # delta_n = sum_j (phi_j(x_n) - centre_nj) w_{g_n j} = A_n . flat, with the constant
+        # design A_n = (phi(x_n) - centre_n) in group g_n's block and 0 elsewhere: one
+        # matrix-vector product (no gather of w, no scatter in the gradient)
         g = np.asarray(material) * n_con + np.asarray(construction)
-        u = np.zeros_like(g) if specimen is None else np.asarray(specimen)
-        # each distinct (xi, group, specimen) once: a profile step's markers share xi_L
-        keys, inverse = np.unique(
-            np.column_stack([np.asarray(xi, dtype=np.float64), g, u]), axis=0, return_inverse=True
-        )
-        gk, uk = keys[:, 1].astype(int), keys[:, 2].astype(int)
-        onehot = (gk[:, None] == np.arange(groups)).astype(np.float64)
-        phi = basis.phi(keys[:, 0])
-        if basis.unit_means is None or specimen is None:
-            at = (pt.dot(phi, w.T) * onehot).sum(axis=-1) - pt.dot(onehot, shift)
-        else:
+        phi = basis.phi(xi)
+        centre = basis.means.reshape(groups, basis.m)[g]
+        if basis.unit_means is not None and specimen is not None:
             # centred on the specimen's own tip data, where it has some
-            own = basis.unit_means[uk]
-            centre = np.where(np.isfinite(own), own, basis.means.reshape(groups, -1)[gk])
-            at = (pt.dot(phi - centre, w.T) * onehot).sum(axis=-1)
-        return at[inverse.reshape(-1)]
+            own = basis.unit_means[np.asarray(specimen)]
+            centre = np.where(np.isfinite(own), own, centre)
+        design = np.zeros((g.size, groups, basis.m))
+        design[np.arange(g.size), g] = phi - centre
+        return pt.dot(design.reshape(g.size, -1), flat)
 
     grid = basis.grid()
     on_grid = (basis.phi(grid)[None, None] - basis.means[:, :, None]) * weights[:, :, None]
