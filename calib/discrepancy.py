@@ -76,17 +76,22 @@ them. Here fixing them is what lets the term sample where the data need none:
 - The basis is not the cause: with ell fixed at 0.75 Delta (m = 5) and the
   per-group PC amplitude kept, the same run gave 52 divergences, 25 steps per draw,
   R-hat 1.019 and min bulk ESS 208, both at the amplitude.
-- Fixed eta and ell (this form): 0 divergences, 15 steps per draw as without the
-  term, max R-hat 1.011 and min bulk ESS 434, both of parameters the model without
-  the term has (1.012 and 373 there); moduli means within 0.2 % of the run without.
+- Fixed eta and ell (this form): 0 divergences in 2000 draws, 15 steps per draw as
+  without the term, max R-hat 1.009 and min bulk ESS 358 (the collapse scatter; 1.012
+  and 373 in the run without the term); the moduli's means within 0.7 % of that run's.
 
 What is given up: the data cannot shrink delta's prior towards 0 or widen it. Where
 the data are informative (every group's sweeps) delta's posterior is theirs; where
 they are not, its band is the prior's +-20 %, which is the honest statement of how
 far the law may be off there. On data with a planted discrepancy of +-0.17 it is
 recovered within its band, and the moduli are covered
-(``tests/calib/test_discrepancy_recovery.py``). Each gradient costs about 1.5 times
-the model's without the term.
+(``tests/calib/test_discrepancy_recovery.py``).
+
+*Cost.* The funnel's doubled trajectories are gone, but sampling still took 3.7 times
+the wall time of the run without the term (5.7 times its CPU time; 4.2 and 7.3 before),
+at equal steps per draw: inside nutpie a step costs about 5 times as much, while the
+log-density and gradient called from Python cost 1.1-1.8 times as much. Where the rest
+goes is not known yet.
 
 *Outside the data.* delta is evaluated at xi clipped to the tip data's range: beyond
 it a prediction carries the edge value (the basis reflects at the box's walls, and
