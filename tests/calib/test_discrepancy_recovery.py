@@ -12,14 +12,14 @@ delta is :func:`delta_raw` less its mean over the material's held steps: its con
 would be the modulus's, so only the centred part is a discrepancy, and E stays the truth.
 
 Planted size: delta_raw = 0.5 (xi / pi)^2, centred about +-0.17 over xi_L in
-[0.66, 2.64] (a deflection that grows faster with load than the law's). Measured at
-SEED = 1 (2 chains x 400 draws) with the term's fixed amplitude and lengthscale: off,
-the upper ends of the moduli's 90 % intervals lay at 0.968 and 0.975 of the truth; on,
-the intervals were [0.985, 1.011] and [0.991, 1.023] of it, and the planted delta's
-largest distance from the posterior mean was 2.5 and 0.7 posterior sd, inside the 99 %
-simultaneous band (k = 3.1); 0 divergences either way. With the former per-group
-amplitude prior, seeds 0, 1 and 3 gave: off 2.5-4.6 % below, on within 0.976-1.027,
-1.4-2.6 sd; SEED was the seed of those three whose discrepancy was recovered worst.
+[0.66, 2.64] (a deflection that grows faster with load than the law's). Measured over
+seeds 0, 1 and 3 (2 chains x 400 draws) with the term's fixed amplitude and
+lengthscale: off, the upper end of every modulus's 90 % interval lay 2.5-4.6 % below
+the truth; on, every interval covered it (its ends within 0.974-1.023 of the truth;
+seed 0's LDPE upper end 1.0003), and the planted delta's largest distance from the
+posterior mean was 1.7-2.5 posterior sd, inside the 99 % simultaneous band (k =
+2.9-3.2); 0 divergences in every run. SEED is the seed whose discrepancy was recovered
+worst, under the former per-group amplitude prior and again under this form.
 """
 
 import numpy as np
