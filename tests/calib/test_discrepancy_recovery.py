@@ -15,7 +15,7 @@ Planted size: delta_raw = 0.5 (xi / pi)^2, centred about +-0.17 over xi_L in
 [0.66, 2.64] (a deflection that grows faster with load than the law's). Measured over
 seeds 0, 1 and 3 (2 chains x 400 draws) with the term's fixed amplitude and
 lengthscale: off, the upper end of every modulus's 90 % interval lay 2.5-4.6 % below
-the truth; on, every interval covered it (its ends within 0.974-1.023 of the truth;
+the truth; on, every interval covered it (its ends within 0.970-1.023 of the truth;
 seed 0's LDPE upper end 1.0003), and the planted delta's largest distance from the
 posterior mean was 1.7-2.5 posterior sd, inside the 99 % simultaneous band (k =
 2.9-3.2); 0 divergences in every run. SEED is the seed whose discrepancy was recovered
