@@ -44,6 +44,7 @@ from .physics import record as physics_record
 
 __all__ = [
     "KEY_PARAMETERS",
+    "TERMS_MODE",
     "RunError",
     "approximation",
     "calibrate",
@@ -51,6 +52,7 @@ __all__ = [
     "compare",
     "diagnostics",
     "load_run",
+    "observed_terms",
     "save_run",
     "summary",
 ]
@@ -270,7 +272,33 @@ def _fit(ds, settings, draws, tune, chains, seed, sampler, progress, options, gu
         guard.check()
         _check_complete(tree, record)
         done = time.perf_counter()
-        observed = [rv.name for rv in model.observed_RVs]
+        observed_terms(tree, model, seed)
+        guard.check()
+    return tree, record, data, done
+
+
+#: the compile mode of the observed terms' graph: the backend nutpie runs (never C)
+TERMS_MODE = "NUMBA"
+
+
+def observed_terms(tree: xr.DataTree, model, seed: int) -> None:
+    """Add the pointwise log-likelihood and the posterior predictive of the observed terms.
+
+    Both come from one compiled graph of the draws: each observed term's elementwise
+    log density, and its Normal's mean mu and scale sigma. The replicates are then drawn
+    with numpy, y_rep = mu + sigma z, z ~ N(0, 1) (seeded by ``seed``), which is what
+    ``pm.sample_posterior_predictive`` draws; the log-likelihood is
+    ``pm.compute_log_likelihood``'s graph. Calling those two compiles two graphs that
+    each evaluate the model's means again, and on a machine with empty compiler caches
+    each compilation costs seconds; one graph halves that. The graph is compiled in
+    :data:`TERMS_MODE` (numba), the backend that runs it: nothing is compiled to C. A
+    model with an observed term that is not Normal falls back to the two PyMC calls.
+    """
+    import pymc as pm
+
+    observed = [rv.name for rv in model.observed_RVs]
+    fn, names = _terms_function(model)
+    if fn is None:
         pm.compute_log_likelihood(tree, model=model, var_names=observed, progressbar=False)
         pm.sample_posterior_predictive(
             tree,
@@ -280,8 +308,59 @@ def _fit(ds, settings, draws, tune, chains, seed, sampler, progress, options, gu
             random_seed=seed,
             progressbar=False,
         )
-        guard.check()
-    return tree, record, data, done
+        return
+    from pymc.backends.arviz import apply_function_over_dataset, coords_and_dims_for_inferencedata
+
+    coords, dims = coords_and_dims_for_inferencedata(model)
+    free = [rv.name for rv in model.free_RVs]
+    types = {rv.name: rv.type.dtype for rv in model.free_RVs}  # the untransformed values'
+    inputs = tree["posterior"].to_dataset()[free].astype(types, copy=False)
+    out_dims = {**dims, **{n: dims.get(n.split("/")[0], []) for n in names}}
+    terms = apply_function_over_dataset(
+        fn,
+        inputs,
+        output_var_names=names,
+        coords=coords,
+        dims=out_dims,
+        progressbar=False,
+    )
+    rng = np.random.default_rng(seed)
+    loglik, replicates = {}, {}
+    for name in observed:
+        loglik[name] = terms[f"{name}/logp"]
+        mu, sigma = terms[f"{name}/mu"].values, terms[f"{name}/sigma"].values
+        replicates[name] = mu + sigma * rng.standard_normal(mu.shape)
+    tree["log_likelihood"] = xr.DataTree(
+        xr.Dataset({k: v.rename(k) for k, v in loglik.items()}, attrs=terms.attrs)
+    )
+    tree.update(pm.to_inference_data(posterior_predictive=replicates, model=model))
+
+
+def _terms_function(model):
+    """One compiled function of the free variables: logp, mu and sigma of each observed term.
+
+    Returns ``(fn, names)`` with outputs named ``"<term>/logp"``, ``"<term>/mu"`` and
+    ``"<term>/sigma"``, or ``(None, [])`` when an observed term is not a Normal.
+    """
+    import pytensor.tensor as pt
+    from pymc.model.transform.conditioning import remove_value_transforms
+    from pytensor.tensor.random.basic import NormalRV
+
+    umodel = remove_value_transforms(model)  # the posterior holds untransformed values
+    rvs = list(umodel.observed_RVs)
+    if not rvs or not all(isinstance(rv.owner.op, NormalRV) for rv in rvs):
+        return None, []
+    outs, names = [], []
+    logps = umodel.logp(vars=rvs, sum=False)
+    for rv, logp in zip(rvs, logps, strict=True):
+        mu, sigma = rv.owner.op.dist_params(rv.owner)
+        mu, sigma = umodel.replace_rvs_by_values([mu, sigma])
+        outs += [logp, pt.broadcast_to(mu, logp.shape), pt.broadcast_to(sigma, logp.shape)]
+        names += [f"{rv.name}/logp", f"{rv.name}/mu", f"{rv.name}/sigma"]
+    fn = umodel.compile_fn(
+        inputs=umodel.value_vars, outs=outs, on_unused_input="ignore", mode=TERMS_MODE
+    )
+    return fn, names
 
 
 def _check_complete(tree: xr.DataTree, record: dict) -> None:

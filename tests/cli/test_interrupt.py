@@ -99,8 +99,7 @@ def test_interrupt_in_the_posterior_predictive(monkeypatch, short_data, existing
         raise KeyboardInterrupt
 
     monkeypatch.setattr(pm, "sample", lambda *, draws, **kw: hand_run(draws=draws))
-    monkeypatch.setattr(pm, "compute_log_likelihood", lambda *a, **k: None)
-    monkeypatch.setattr(pm, "sample_posterior_predictive", ppc)
+    monkeypatch.setattr(fit, "observed_terms", ppc)  # log-likelihood and replicates
     assert_interrupted(main(calibrate_args(short_data, existing)), capsys, existing)
 
 
