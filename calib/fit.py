@@ -288,11 +288,15 @@ def observed_terms(tree: xr.DataTree, model, seed: int) -> None:
     log density, and its Normal's mean mu and scale sigma. The replicates are then drawn
     with numpy, y_rep = mu + sigma z, z ~ N(0, 1) (seeded by ``seed``), which is what
     ``pm.sample_posterior_predictive`` draws; the log-likelihood is
-    ``pm.compute_log_likelihood``'s graph. Calling those two compiles two graphs that
-    each evaluate the model's means again, and on a machine with empty compiler caches
-    each compilation costs seconds; one graph halves that. The graph is compiled in
-    :data:`TERMS_MODE` (numba), the backend that runs it: nothing is compiled to C. A
-    model with an observed term that is not Normal falls back to the two PyMC calls.
+    ``pm.compute_log_likelihood``'s graph. Those two calls build, rewrite and compile two
+    graphs that each evaluate the model's means again. Measured on the bundled data (one
+    law, 200 draws, a loaded 2-core machine): with warm compiler caches the one graph took
+    4.8 s against 8.4 s for the two; with empty caches both took about 210 s, numba's
+    compilation of one larger function costing what the two smaller ones did. The graph
+    is compiled in :data:`TERMS_MODE` (numba), the backend that runs it: nothing is
+    compiled to C. (PyTensor's Python linker compiles nothing, but evaluated the graph at
+    some 20 ms a draw, minutes for a run.) A model with an observed term that is not
+    Normal falls back to the two PyMC calls.
     """
     import pymc as pm
 
