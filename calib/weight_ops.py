@@ -242,7 +242,9 @@ def _point(n, A, B, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, u
     return f, fa, fb
 
 
-@numba.njit(**_OPTS)
+# The loop the C and "py" linkers call (perform) is cached on disk, as in
+# evertcal.forward._numba_kernels, only under the installed module name.
+@numba.njit(cache=__name__ == "evertcal.calib.weight_ops", **_OPTS)
 def _loop(n, a, b, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw, vx, vw, pcu):
     """(F, dF/dA, dF/dB) over flat arrays ``a``, ``b`` of one length (n: :func:`_point`)."""
     size = a.shape[0]

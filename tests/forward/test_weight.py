@@ -12,6 +12,7 @@ Reference values come from
 - the weightless model (w = 0), which must be reproduced bit for bit.
 """
 
+import functools
 import math
 import os
 import subprocess
@@ -50,7 +51,9 @@ COND_K = 8.0
 """Conditioning allowance near collapse, in units of xi_L / (2 (pi - xi_L)) eps: forming
 A and B from Q, w, L, p and R rounds about eight times."""
 
-DPS = 40
+DPS = 30
+"""Working digits of the reference: 30 digits agree with a 40-digit run to 2e-20 relative at
+the conditioning limit (1 - 1e-6 of collapse), ten orders below the tightest tolerance."""
 
 
 # --------------------------------------------------------------------------- mpmath reference
@@ -87,8 +90,13 @@ def _phi_of_xi(xi):
     return phi
 
 
+@functools.cache
 def _reference(A, B, kind, r0=0, law="comer"):
-    """Int r m c dr (tip), int m c dr (slope) or int_r0^1 (r - r0) m c dr, m = A r + B r^2."""
+    """Int r m c dr (tip), int m c dr (slope) or int_r0^1 (r - r0) m c dr, m = A r + B r^2.
+
+    Cached for the session: both evaluators (the ``path`` fixture) and the profile tests
+    (the tip beside each position) are checked against one computation of each integral.
+    """
     with mp.workdps(DPS):
         A, B, r0 = mp.mpf(A), mp.mpf(B), mp.mpf(r0)
 
