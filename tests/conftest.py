@@ -237,10 +237,38 @@ def _no_sampling_unless_slow():
     sys.meta_path.remove(finder)
 
 
+# --- cheap compiles outside slow tests ---------------------------------------------------------
+#
+# A test not marked slow evaluates graphs a few times (values, gradients against finite
+# differences or numpy twins) and never samples, so compiling them for speed does not pay:
+# PyTensor's rewrites and numba code generation cost 0.5-3 s a graph, which was most of
+# these tests' time. They compile with FAST_COMPILE (the Python linker, fewer rewrites)
+# and still assert the same values at the same tolerances. Tests that choose a mode or a
+# linker themselves (tests/calib/test_ops.py, test_weight_ops.py) keep it; slow tests,
+# which sample, keep the default mode, the one the command line uses.
+
+CHEAP_MODE = "FAST_COMPILE"
+"""PyTensor mode of the graphs compiled in a test not marked slow."""
+
+
+def _compile_mode(item):
+    """``pytensor.config.change_flags(mode=CHEAP_MODE)`` for a test not marked slow, if the
+    session has imported PyTensor (every test module that builds graphs imports it at
+    collection, before the first test runs)."""
+    import contextlib
+
+    if item.get_closest_marker("slow") is not None or "pytensor" not in sys.modules:
+        return contextlib.nullcontext()
+    import pytensor
+
+    return pytensor.config.change_flags(mode=CHEAP_MODE)
+
+
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     _RUNNING["item"] = item
     try:
-        return (yield)
+        with _compile_mode(item):  # setup included: a module fixture compiles in its first test
+            return (yield)
     finally:
         _RUNNING["item"] = None
