@@ -152,7 +152,7 @@ def _cmd_demo(args) -> int:
     return 0
 
 
-#: the demo's design: few simulated outcomes, few draws (about 20 s on two idle cores)
+#: the demo's design: few simulated outcomes, few draws (measured: 18 s warm at load 6)
 DESIGN_SIZE = {"n_sim": 40, "max_draws": 400}
 #: the allowable's target: the seed's LDPE everted load sweep (m, Pa)
 DESIGN_TARGET = {
