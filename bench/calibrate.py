@@ -72,6 +72,7 @@ undercounts the fast run's work and so only lowers that ratio.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import platform
 import time
@@ -88,6 +89,7 @@ __all__ = [
     "NUTPIE_CORES",
     "QUICK",
     "RESULT_KEYS",
+    "STAGES",
     "TARGETS",
     "TUNE",
     "run",
@@ -111,6 +113,7 @@ TUNE = 500
 NAIVE_DRAWS = 20
 
 FULL = {
+    "stages": {"chains": 4, "draws": 1000, "tune": 1000},  # `evertcal calibrate`'s defaults
     "fast_nutpie": {"chains": 4, "draws": 1000, "tune": TUNE},
     "fast_pymc": {"chains": 4, "draws": 1000, "tune": TUNE},
     "naive": {"chains": 1, "draws": NAIVE_DRAWS, "tune": 0},
@@ -122,6 +125,7 @@ FULL = {
 # A few specimens (every term of the model is present) and a few iterations; the
 # naive sampler's trees are capped so that its trajectories stay short.
 QUICK = {
+    "stages": {"chains": 2, "draws": 60, "tune": 60},
     "fast_nutpie": {"chains": 2, "draws": 60, "tune": 60},
     "fast_pymc": {"chains": 2, "draws": 30, "tune": 30},
     "naive": {"chains": 1, "draws": 10, "tune": 0, "max_treedepth": 3},
@@ -162,6 +166,7 @@ RESULT_KEYS = {
         "fast_nutpie",
         "fast_pymc",
         "naive",
+        "stages",
         "gradient",
         "ratios",
         "targets",
@@ -462,6 +467,9 @@ def run(quick: bool = False, progress=print) -> dict:
     progress("calibration benchmark: time per gradient (compile_dlogp) ...")
     grad = _gradient_times(fast_model, naive_model, point, spec["gradient_calls"])
 
+    progress(f"calibration benchmark: the whole calibration, {_describe(spec['stages'])} ...")
+    stages = _stages(spec["subset"], settings, spec["stages"])
+
     projected_naive = fast["min_ess_bulk"] / (fast["gradient_evals"] * grad["naive_s"])
     ratios = {
         "ess_per_s": fast["ess_per_s"] / naive["ess_per_s"],
@@ -498,11 +506,44 @@ def run(quick: bool = False, progress=print) -> dict:
         "fast_nutpie": fast,
         "fast_pymc": fast_pymc,
         "naive": naive,
+        "stages": stages,
         "gradient": grad,
         "ratios": ratios,
         "targets": TARGETS,
         "checks": _checks(fast, ratios),
     }
+
+
+STAGES = ("load_s", "build_s", "compile_s", "sampling_s", "terms_s", "save_s")
+"""The stages of a whole calibration, as `evertcal calibrate` runs them, in order."""
+
+
+def _stages(subset, settings, spec: dict) -> dict:
+    """Wall time of each stage of one whole calibration (:func:`evertcal.calib.fit.calibrate`).
+
+    Loading the table, building the model, compiling (the sampler's wall time less its
+    own clock), sampling (warm-up and draws, the sampler's clock), the pointwise
+    log-likelihood and posterior predictive, and saving the run; ``total_s`` their sum.
+    """
+    import tempfile
+    from pathlib import Path
+
+    from ..calib.fit import calibrate, save_run
+
+    t0 = time.perf_counter()
+    ds = _data(subset)
+    load_s = time.perf_counter() - t0
+    tree = calibrate(ds, settings, seed=SEED, progress=False, **spec)
+    rec = json.loads(tree.attrs["sampler"])["stages"]
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        save_run(tree, Path(tmp) / "run.nc")
+        save_s = time.perf_counter() - t0
+    out = {"load_s": load_s, **rec, "save_s": save_s}
+    out = {k: float(out[k]) for k in STAGES}
+    out["total_s"] = sum(out.values())
+    out |= {k: int(v) for k, v in spec.items()}
+    return out
 
 
 def _rel_step() -> float:

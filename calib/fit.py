@@ -227,10 +227,13 @@ def _fit(ds, settings, draws, tune, chains, seed, sampler, progress, options, gu
     """
     import pymc as pm
 
+    t0 = time.perf_counter()
     data = prepare(ds)
     model = build_model(data, settings)
     guard.check()
     record = {"sampler": sampler, "draws": draws, "tune": tune, "chains": chains, "seed": seed}
+    stages = {"build_s": time.perf_counter() - t0}
+    t0 = time.perf_counter()
     kwargs = {}
     if sampler == "pymc":
         kwargs = {"cores": 1}  # forked processes deadlock-warn; one process is fastest here
@@ -272,8 +275,15 @@ def _fit(ds, settings, draws, tune, chains, seed, sampler, progress, options, gu
         guard.check()
         _check_complete(tree, record)
         done = time.perf_counter()
+        stages["sample_s"] = done - t0  # compilation, warm-up and draws
+        own = tree["posterior"].attrs.get("sampling_time") if "posterior" in tree else None
+        if own is not None:  # the sampler's own clock: warm-up and draws only
+            stages["sampling_s"] = float(own)
+            stages["compile_s"] = max(stages["sample_s"] - float(own), 0.0)
         observed_terms(tree, model, seed)
+        stages["terms_s"] = time.perf_counter() - done
         guard.check()
+    record["stages"] = stages
     return tree, record, data, done
 
 

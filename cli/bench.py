@@ -141,6 +141,23 @@ def _print_calibrate_bench(results: dict) -> None:
             f"{r['sampling_s']:8.1f} {r['min_ess_bulk']:8.1f} {r['ess_per_s']:8.3g} "
             f"{r['divergences']:8d} {num(r['max_r_hat'], '7.4f'):>7} {r['gradient_evals']:8d}"
         )
+    st = results["stages"]
+    print(
+        f"\nthe whole calibration ({st['chains']} chains x ({st['tune']} tune + {st['draws']} "
+        f"draws)), stage by stage (s):"
+    )
+    names = {
+        "load_s": "load the table",
+        "build_s": "build the model",
+        "compile_s": "compile (sampler wall less its own clock)",
+        "sampling_s": "warm-up and draws",
+        "terms_s": "log-likelihood and posterior predictive",
+        "save_s": "save the run",
+        "total_s": "total",
+    }
+    for key, label in names.items():
+        share = f"{st[key] / st['total_s']:6.1%}" if key != "total_s" else ""
+        print(f"  {label:44} {st[key]:8.2f} {share}")
     g, ratios = results["gradient"], results["ratios"]
     print(
         f"\ndlogp per call: fast {g['fast_s'] * 1e6:.1f} us, naive {g['naive_s'] * 1e3:.1f} ms "

@@ -108,6 +108,11 @@ def test_quick_run_has_the_documented_keys(quick_result):
     for group in ("gradient", "ratios"):
         for key in bench.RESULT_KEYS[group]:
             assert _finite_positive(r[group][key]), (group, key)
+    # the whole calibration, stage by stage: every stage timed, and they add up
+    st = r["stages"]
+    assert all(_finite_positive(st[k]) or (k == "compile_s" and st[k] >= 0) for k in bench.STAGES)
+    assert st["total_s"] == pytest.approx(sum(st[k] for k in bench.STAGES))
+    assert (st["chains"], st["draws"], st["tune"]) == (2, 60, 60)
     # the naive model is the same model: its gradient agrees with the fast one
     assert r["gradient"]["max_rel_diff"] < 1e-6
     assert r["gradient"]["naive_s"] > r["gradient"]["fast_s"]

@@ -180,6 +180,10 @@ def test_approximate_run_has_the_groups_and_names_of_a_nuts_run(runs, sweep, met
     sampler = json.loads(run.attrs["sampler"])
     assert sampler["sampler"] == method and sampler["approximate"] is True
     assert sampler["inference_s"] <= sampler["wall_s"]
+    # stage times: built, sampled and the observed terms, within the call's wall time
+    st = sampler["stages"]
+    assert {"build_s", "sample_s", "terms_s"} <= set(st) and min(st.values()) >= 0
+    assert sum(st[k] for k in ("build_s", "sample_s", "terms_s")) <= sampler["wall_s"]
     assert fit.run_settings(run) == Settings("load")
     # every draw of the collapse term is a finite log-probability (<= 0)
     ll = run["log_likelihood"]["collapse"].values
