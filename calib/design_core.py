@@ -38,10 +38,15 @@ draws). Bracket: load law Phi-interval of log f_new ~ N(log f_j, c_j) between
 the moment fractions of the last held and the collapsed step; displacement
 law Phi-interval of log d_new ~ N(log d_j, threshold_spread_j) between those
 steps' deflections a / E_new (:func:`evertcal.calib.likelihood.interval_logp_np`).
-Stated simplification: the deflections are scored at the draw's typical
-wrinkle scale, not integrated over f_new (exact for everted tubes, whose
-f < 1 gives scale 1; for straight tubes near their hinge the weights then
-degenerate, and Pareto k says so).
+Where a new tube's own collapse factor can lift its wrinkle scale above 1
+(under the load law, P(f_new > 1) above :data:`SCALE_SHARE` for some draw: a
+straight tube near its hinge), the deflections and the bracket are integrated
+jointly over f_new (:func:`_joint_loglik`: Gauss-Legendre panels in its CDF over
+the bracket, closing in on the integrand's peak, since held steps near the hinge
+pin the scale). Elsewhere (everted tubes, f < 1) the scale is 1 to rounding and
+the two factorise. Scoring a straight tube at the draw's typical scale instead,
+as this did before, gave Pareto k up to 170 and a negative expected log Bayes
+factor on the bundled runs.
 
 Update and its check
 --------------------
@@ -114,6 +119,9 @@ GOALS = ("discriminate", "allowable", "modulus")
 DECISIVE = 0.95  # updated probability of the true law at which the comparison is decisive
 FLAG_SHARE = 0.2  # a candidate is flagged when this share of its outcomes has k > good_k
 NODES = 6  # Gauss-Hermite nodes in the new tube's log modulus (12 agree to 1e-3, tested)
+F_NODES = 16  # Gauss-Legendre nodes per panel in a new straight tube's own collapse factor
+SCALE_SHARE = 1e-3  # P(f_new > 1) above which a tube's own wrinkle scale is integrated
+F_ROUNDS = 3  # refinements of the f_new panels around the integrand's peak
 _CAP = 1e3  # m: a deflection beyond the hinge stands as this (its likelihood is nil)
 _LOG2PI = np.log(2.0 * np.pi)
 
@@ -192,26 +200,12 @@ def simulate(params: dict, candidate: Candidate, rng) -> dict:
 # --------------------------------------------------------------------------- likelihood
 
 
-def outcome_loglik(params: dict, candidate: Candidate, outcome: dict, nodes: int = NODES):
-    """Log-likelihood of each simulated outcome under each draw of ``params``, (n_out, n).
+def _modulus_integral(syy, sya, saa, nh, m, tau, s2, nodes: int):
+    """The nodes of log E_{E_new}[prod_held N(y_i | a_i / E_new, sigma)], broadcasting.
 
-    See the module docstring: adaptive Gauss-Hermite in the new tube's log modulus,
-    from the held steps' sufficient statistics; the collapse bracket under the run's law.
+    Adaptive Gauss-Hermite in u = log E_new ~ Normal(m, tau) around the Gauss-Newton mode,
+    from the sufficient statistics sum y^2, sum y a, sum a^2 and the held count.
     """
-    steps = candidate.steps()
-    mf = candidate.moment_fraction()
-    S = mf.size
-    y, held, k = outcome["y"], outcome["held"].astype(np.float64), outcome["k"]
-    # (n, S) at E = 1; beyond the hinge capped at _CAP m at the draw's own modulus
-    a = _unit(steps, params["wrinkle_scale"], params["law"])
-    a = np.minimum(a, _CAP * params["modulus"][:, None])
-    syy = (y * y).sum(1)[:, None]
-    sya = y @ a.T  # (n_out, n)
-    saa = held @ (a * a).T
-    nh = held.sum(1)[:, None]
-    m = np.log(params["modulus"])[None, :]
-    tau = params["modulus_scatter"][None, :]
-    s2 = params["sigma"][None, :] ** 2
     fixed = tau <= 0
     prior_prec = 1.0 / np.where(fixed, 1.0, tau) ** 2
     # Gauss-Newton in u = log E_new: residual sum r(u) = syy - 2 e^-u sya + e^-2u saa
@@ -229,14 +223,57 @@ def outcome_loglik(params: dict, candidate: Candidate, outcome: dict, nodes: int
     u = np.where(fixed, m, u)
     sd = np.where(fixed, 0.0, np.sqrt(var))
     x, wts = np.polynomial.hermite.hermgauss(nodes)
-    un = u[..., None] + np.sqrt(2.0) * sd[..., None] * x  # (n_out, n, G)
+    un = u[..., None] + np.sqrt(2.0) * sd[..., None] * x
     t = np.where(fixed, 1.0, tau)[..., None]
     log_sd = np.log(np.where(fixed, 1.0, sd) / t[..., 0])[..., None]
     ratio = -0.5 * ((un - m[..., None]) / t) ** 2 + x**2 + log_sd
     log_w = np.log(wts / np.sqrt(np.pi)) + np.where(fixed[..., None], 0.0, ratio)
     e = np.exp(-un)
     rss = np.maximum(syy[..., None] - 2.0 * e * sya[..., None] + e * e * saa[..., None], 0.0)
-    ll = -0.5 * rss / s2[..., None] - nh[..., None] * (0.5 * np.log(s2[..., None]) + 0.5 * _LOG2PI)
+    s2e = s2[..., None]
+    ll = -0.5 * rss / s2e - nh[..., None] * (0.5 * np.log(s2e) + 0.5 * _LOG2PI)
+    return log_w, ll, e
+
+
+def _scale_varies(params: dict) -> bool:
+    """Whether a new tube's own collapse factor can move its wrinkle scale above 1."""
+    if params["collapse_law"] != "load":
+        return False
+    f, c = params["collapse_factor"], params["collapse_scatter"]
+    # some draw gives a new tube f_new > 1 (a wrinkle scale above 1) with probability
+    # above SCALE_SHARE: below it the typical scale's error is that rare, and the joint
+    # integral (F_NODES times the cost) is not worth it
+    return bool(np.max(special.ndtr(np.log(f) / c)) > SCALE_SHARE)
+
+
+def outcome_loglik(
+    params: dict, candidate: Candidate, outcome: dict, nodes: int = NODES, f_nodes: int = F_NODES
+):
+    """Log-likelihood of each simulated outcome under each draw of ``params``, (n_out, n).
+
+    See the module docstring: adaptive Gauss-Hermite in the new tube's log modulus,
+    from the held steps' sufficient statistics; the collapse bracket under the run's law.
+    Where the new tube's collapse factor can lift its wrinkle scale above 1 (a straight
+    tube near its hinge, under the load law), the deflections and the bracket are
+    integrated jointly over that factor instead (:func:`_joint_loglik`).
+    """
+    if _scale_varies(params):
+        return _joint_loglik(params, candidate, outcome, nodes, f_nodes)
+    steps = candidate.steps()
+    mf = candidate.moment_fraction()
+    S = mf.size
+    y, held, k = outcome["y"], outcome["held"].astype(np.float64), outcome["k"]
+    # (n, S) at E = 1; beyond the hinge capped at _CAP m at the draw's own modulus
+    a = _unit(steps, params["wrinkle_scale"], params["law"])
+    a = np.minimum(a, _CAP * params["modulus"][:, None])
+    syy = (y * y).sum(1)[:, None]
+    sya = y @ a.T  # (n_out, n)
+    saa = held @ (a * a).T
+    nh = held.sum(1)[:, None]
+    m = np.log(params["modulus"])[None, :]
+    tau = params["modulus_scatter"][None, :]
+    s2 = params["sigma"][None, :] ** 2
+    log_w, ll, e = _modulus_integral(syy, sya, saa, nh, m, tau, s2, nodes)
     law = params["collapse_law"]
     lo_i, hi_i = np.clip(k - 1, 0, S - 1), np.clip(k, 0, S - 1)
     has_lo, has_hi = (k > 0)[:, None], (k < S)[:, None]
@@ -256,6 +293,76 @@ def outcome_loglik(params: dict, candidate: Candidate, outcome: dict, nodes: int
         ll = ll + interval_logp_np(lo, hi, thr, params["threshold_spread"][None, :, None])
     with np.errstate(divide="ignore"):
         return special.logsumexp(log_w + ll, axis=-1)
+
+
+def _joint_loglik(params, candidate, outcome, nodes, f_nodes, rounds: int = F_ROUNDS):
+    """The load law's outcome likelihood with the new tube's own factor f_new integrated.
+
+    p = integral_{lo < f <= hi} p(f) E_{E_new}[prod_held N(y | a(s(f)) / E_new, sigma)] df,
+    log f_new ~ Normal(log f, collapse_scatter), s(f) = smoothmax(1, f), in the variable
+    u = Phi((log f_new - log f) / scatter) over the bracket's CDF range, where the density
+    is 1. Held steps near the hinge pin s, so the integrand is a narrow peak in u: it is
+    integrated by ``f_nodes``-point Gauss-Legendre panels that close in on the peak,
+    ``rounds`` times (the panels either side of it are kept): (2 rounds + 1) f_nodes nodes.
+    """
+    from .draws import smoothmax1
+
+    steps = candidate.steps()
+    mf = candidate.moment_fraction()
+    S = mf.size
+    y, held, k = outcome["y"], outcome["held"].astype(np.float64), outcome["k"]
+    lo = np.where(k > 0, mf[np.clip(k - 1, 0, S - 1)], 0.0)[:, None]  # (n_out, 1)
+    hi = np.where(k < S, mf[np.clip(k, 0, S - 1)], np.inf)[:, None]
+    log_med = np.log(params["collapse_factor"])[None, :]
+    c = params["collapse_scatter"][None, :]
+    with np.errstate(divide="ignore"):
+        pa = special.ndtr((np.log(np.maximum(lo, 0.0)) - log_med) / c)
+        pb = special.ndtr((np.log(hi) - log_med) / c)
+    q, length, p, r, t = (steps[kk] for kk in CONDITIONS)
+    syy = (y * y).sum(1)[:, None, None]
+    nh = held.sum(1)[:, None, None]
+    m = np.log(params["modulus"])[None, :, None]
+    tau = params["modulus_scatter"][None, :, None]
+    s2 = params["sigma"][None, :, None] ** 2
+    cap = _CAP * params["modulus"][None, :, None, None]
+
+    def log_integrand(u):  # (n_out, n, K) CDF values -> log of the deflections' term
+        u = np.clip(u, 1e-300, 1.0 - 1e-16)
+        f = np.clip(
+            np.exp(log_med[..., None] + c[..., None] * special.ndtri(u)),
+            lo[..., None],
+            hi[..., None],
+        )
+        p_eff = np.maximum(p * smoothmax1(f)[..., None], q * length / (r**3 * XI_CAP))
+        a = np.minimum(tip_deflection(q, length, p_eff, r, t, 1.0, law=params["law"]), cap)
+        sya = np.einsum("os,onks->onk", y, a)
+        saa = np.einsum("os,onks->onk", held, a * a)
+        log_w, ll, _ = _modulus_integral(syy, sya, saa, nh, m, tau, s2, nodes)
+        with np.errstate(divide="ignore"):
+            return special.logsumexp(log_w + ll, axis=-1)
+
+    x, w = np.polynomial.legendre.leggauss(f_nodes)
+
+    def panel(a, b):  # nodes, log values and the log integral over [a, b]
+        u = a[..., None] + (b - a)[..., None] * (0.5 * (x + 1.0))
+        v = log_integrand(u)
+        with np.errstate(divide="ignore"):
+            return u, v, special.logsumexp(v + np.log(0.5 * w * (b - a)[..., None]), axis=-1)
+
+    a, b = np.broadcast_arrays(pa, pb)
+    u, v, whole = panel(a, b)
+    parts = []
+    for _ in range(rounds):  # close in on the peak: keep the two panels either side of it
+        g = np.argmax(v, axis=-1)[..., None]
+        na = np.where(g > 0, np.take_along_axis(u, np.maximum(g - 1, 0), -1), a[..., None])[..., 0]
+        nb = np.where(
+            g < f_nodes - 1, np.take_along_axis(u, np.minimum(g + 1, f_nodes - 1), -1), b[..., None]
+        )[..., 0]
+        parts += [panel(a, na)[2], panel(nb, b)[2]]
+        a, b = na, nb
+        u, v, whole = panel(a, b)
+    with np.errstate(divide="ignore"):
+        return special.logsumexp(np.stack([*parts, whole]), axis=0)
 
 
 # --------------------------------------------------------------------------- estimators

@@ -31,9 +31,9 @@ flagged outcomes per run that simulated them:
    stratum's mean is estimated without bias; the refits' own sampling error is
    left out (it is small against var_R / n_R for a few hundred draws).
 
-Stated simplification, as in the reweighting: a straight tube's deflections are
-scored at the draw's typical wrinkle scale by ``outcome_loglik``, while the refit
-fits the tube's own; bridge sampling uses the former as p(y | theta).
+Bridge sampling's p(y | theta) is :func:`~evertcal.calib.design_core.outcome_loglik`,
+the likelihood the refit's model gives the tube with its own modulus (and, for a
+straight tube near its hinge, its own collapse factor) integrated out.
 
 Numpy and scipy; PyMC only through the refits.
 """

@@ -187,6 +187,76 @@ def test_outcome_loglik_equals_quadrature_over_the_tube_modulus():
             assert ll[s, j] == pytest.approx(top + np.log(val), abs=1e-3)
 
 
+@pytest.mark.slow  # no sampling: the nested adaptive reference costs about 20 s
+def test_a_straight_tubes_outcome_integrates_its_own_collapse_factor():
+    """Near the hinge a straight tube's deflections depend on its own f_new (its wrinkle scale
+    smoothmax(1, f_new)): the joint likelihood against scipy's nested adaptive quadrature over
+    f_new in the bracket (in its CDF) and the tube's log modulus."""
+    from evertcal import forward
+    from evertcal.calib.draws import smoothmax1
+
+    (c,) = parse_candidates(block(construction="straight"))
+    mf, st = c.moment_fraction(), c.steps()
+    p = dc.group_draws(pair(40)[0], "LDPE", "straight")
+    assert dc._scale_varies(p)  # f around 1.0-1.07: the joint path
+    out = dc.simulate(p, c, np.random.default_rng(5))
+    ll = dc.outcome_loglik(p, c, out, nodes=12)
+
+    def log_dens(z, u, j, s):
+        f = p["collapse_factor"][j] * np.exp(p["collapse_scatter"][j] * special.ndtri(u))
+        E = p["modulus"][j] * np.exp(p["modulus_scatter"][j] * z)
+        h = out["held"][s]
+        a = forward.tip_deflection(
+            st["load"][h], st["length"][h], st["pressure"][h] * smoothmax1(f), st["radius"][h],
+            st["thickness"][h], 1.0,
+        )  # fmt: skip
+        return stats.norm.logpdf(out["y"][s][h], a / E, p["sigma"][j]).sum() + stats.norm.logpdf(z)
+
+    def dens(zz, u, j, s, top):
+        return np.exp(log_dens(zz, u, j, s) - top)
+
+    def inner(u, j, s, top):
+        return integrate.quad(dens, -8, 8, args=(u, j, s, top), limit=200, epsrel=1e-9)[0]
+
+    checked = 0
+    for s, j in ((0, 1), (3, 7), (6, 2)):
+        k = out["k"][s]
+        ends = [mf[k - 1] if k else 0.0, mf[k] if k < mf.size else np.inf]
+        with np.errstate(divide="ignore"):
+            zz = (np.log(ends) - np.log(p["collapse_factor"][j])) / p["collapse_scatter"][j]
+        pa, pb = special.ndtr(zz)
+        grid = [(z, u) for z in np.linspace(-6, 6, 61) for u in np.linspace(pa, pb, 43)[1:-1]]
+        top = max(log_dens(z, u, j, s) for z, u in grid)  # the peak, against overflow
+        val, _ = integrate.quad(inner, pa, pb, args=(j, s, top), limit=400, epsrel=1e-8)
+        assert ll[s, j] == pytest.approx(top + np.log(val), abs=2e-3)
+        checked += 1
+    assert checked == 3
+
+
+def test_a_straight_tubes_joint_likelihood_converges_in_its_nodes():
+    # the default panels (16 nodes, 3 refinements) against twice the nodes and refinements
+    (c,) = parse_candidates(block(construction="straight"))
+    p = dc.group_draws(pair(12)[0], "LDPE", "straight")
+    out = dc.simulate(p, c, np.random.default_rng(5))
+    ll = dc._joint_loglik(p, c, out, 12, dc.F_NODES, dc.F_ROUNDS)
+    fine = dc._joint_loglik(p, c, out, 12, 2 * dc.F_NODES, 2 * dc.F_ROUNDS)
+    assert np.all(np.isfinite(fine))
+    np.testing.assert_allclose(ll, fine, atol=2e-3, rtol=0)
+
+
+def test_the_joint_path_is_the_factorised_one_where_the_scale_stays_1():
+    # an everted tube (f well below 1): smoothmax(1, f_new) = 1 to rounding, so integrating
+    # f_new jointly gives the product of the bracket's probability and the deflections' term
+    (c,) = parse_candidates(block(pressure="20 kPa"))
+    p = dc.group_draws(pair(40)[0], "LDPE", "everted")
+    p = p | {"collapse_factor": 0.7 * p["collapse_factor"] / p["collapse_factor"].max()}
+    assert not dc._scale_varies(p)
+    out = dc.simulate(p, c, np.random.default_rng(2))
+    np.testing.assert_allclose(
+        dc._joint_loglik(p, c, out, 12, 8), dc.outcome_loglik(p, c, out, nodes=12), rtol=1e-9
+    )
+
+
 # --------------------------------------------------------------------------- closed forms
 
 
