@@ -904,11 +904,15 @@ def summarize(pointwise: list[dict], names: list[str], n_folds: int, cv: str) ->
     for m, c in groups:
         sel = [r for r in pointwise if (r["material"], r["construction"]) == (m, c)]
         by_group.append({"material": m, "construction": c, **row(sel)})
+    # the specimens the two runs treat differently (another collapse law): where a
+    # difference can be the runs', not the refits' noise or the shared parameters'
+    apart = [r for r in pointwise if len(set(r.get("collapse_law", {}).values())) > 1]
     return {
         "cv": cv,
         "names": list(names),
         "n_folds": n_folds,
         "total": row(pointwise),
+        "differing": row(apart) if apart else None,
         "by_group": by_group,
         "pointwise": pointwise,
     }
@@ -1033,7 +1037,9 @@ def compare_cv(
         ``better`` and ``decisive`` = |diff| > 2 se, ``same_law``: both runs apply the
         same collapse law to these tubes, so a difference, decisive or not, is the refits'
         Monte Carlo noise and the shared parameters, not the law; the se over specimens
-        does not include the refits' Monte Carlo error), ``pointwise`` (per held-out
+        does not include the refits' Monte Carlo error), ``differing`` (the same fields
+        over the specimens the two runs give different collapse laws, the comparison of
+        the laws themselves; None if there are none), ``pointwise`` (per held-out
         specimen: group, fold, ``n_tip``, ``n_brackets``, ``elpd``, ``elpd_tip``,
         ``elpd_collapse`` per run), ``refit_s`` (wall time of the refits) and
         ``settings`` of the refits. None for ``"auto"`` when PSIS-LOO is reliable.

@@ -190,7 +190,7 @@ def _by_refits(law, rep, config, ds, fit_seed, n_rows, t0) -> dict:
         chains=config.chains,
         seed=fit_seed,
     )
-    total = table["total"]
+    total = table.get("differing") or table["total"]  # the tubes the laws treat apart
     lean = COLLAPSE_LAWS[0] if total["diff"] > 0 else COLLAPSE_LAWS[1]
     groups = {
         f"{row['material']}/{row['construction']}": {

@@ -358,7 +358,10 @@ def cv_lines(cvr: dict) -> list[str]:
         f"grouped cross-validation ({cvr['cv']}, {cvr['n_folds']} folds; held-out specimens "
         f"scored as new tubes; {a} minus {b}, positive favours {a}):"
     ]
-    for r in [{"material": "total", "construction": "", **cvr["total"]}, *cvr["by_group"]]:
+    rows = [{"material": "total", "construction": "", **cvr["total"]}]
+    if cvr.get("differing"):
+        rows.append({"material": "laws", "construction": "differ", **cvr["differing"]})
+    for r in [*rows, *cvr["by_group"]]:
         verdict = (r["better"] or "undecided") + ("" if r["decisive"] else " (not decisive)")
         if r["same_law"]:
             verdict += " [same law in both runs]"

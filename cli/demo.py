@@ -99,7 +99,14 @@ def _cmd_demo(args) -> int:
         cv = crossval.compare_cv(runs, cv=CV, progress=note)
         for line in cv_lines(cv):
             note(line)
-        clear = cv["total"]["decisive"]
+        # the laws' verdict: over the specimens the two laws treat differently (in the
+        # other groups both apply the load law, and a difference is the refits' noise)
+        verdict = cv.get("differing") or cv["total"]
+        clear = verdict["decisive"]
+        note(
+            f"verdict where the laws differ: {verdict['better'] or 'neither'}"
+            + ("" if clear else " (not decisive: within 2 standard errors)")
+        )
         note(f"the refits took {cv['refit_s']:.0f} s")
     # the verdict is about synthetic data: say which law its generator used per group
     laws = {
@@ -138,8 +145,8 @@ def _cmd_demo(args) -> int:
         cv=cv,
     )
     best = comparison["ranking"][0]
-    if cv is not None and cv["total"]["better"] is not None:
-        best = cv["total"]["better"]
+    if cv is not None and (cv.get("differing") or cv["total"])["better"] is not None:
+        best = (cv.get("differing") or cv["total"])["better"]
     rank = "preferred" if clear else "higher-ranked, not clearly better"
     print(f"\nposterior under the {rank} ({best}) law:")
     print_summary(

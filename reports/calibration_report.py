@@ -211,8 +211,9 @@ def write_report(
         if comparison and "ranking" in comparison and comparison["ranking"][0] in runs
         else next(iter(runs))
     )
-    if cv is not None and cv["total"]["better"] in runs:
-        best = cv["total"]["better"]  # the exact refits over the approximation
+    verdict = None if cv is None else (cv.get("differing") or cv["total"])
+    if verdict is not None and verdict["better"] in runs:
+        best = verdict["better"]  # the exact refits over the approximation
     primary = runs[best]
     sections: list[tuple[str, str]] = [(SECTION_TITLES["data"], data_section(runs, ds))]
     sections.append((SECTION_TITLES["physics"], physics_section(runs)))

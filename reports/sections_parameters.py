@@ -278,7 +278,10 @@ def cv_section(cv: dict) -> str:
     """Exact grouped cross-validation of two runs (:func:`evertcal.calib.crossval.compare_cv`)."""
     a, b = cv["names"]
     rows = []
-    for r in [{"material": "total", "construction": "", **cv["total"]}, *cv["by_group"]]:
+    head = [{"material": "total", "construction": "", **cv["total"]}]
+    if cv.get("differing"):
+        head.append({"material": "where the laws differ", "construction": "", **cv["differing"]})
+    for r in [*head, *cv["by_group"]]:
         verdict = (r["better"] or "undecided") + ("" if r["decisive"] else " (not decisive)")
         if r["same_law"]:
             verdict += "; same law in both runs"
@@ -292,7 +295,7 @@ def cv_section(cv: dict) -> str:
                 verdict,
             ]
         )
-    total = cv["total"]
+    total = cv.get("differing") or cv["total"]
     best = total["better"] or "neither law"
     verdict = "decisively" if total["decisive"] else "not decisively (within 2 standard errors)"
     return (
@@ -300,7 +303,10 @@ def cv_section(cv: dict) -> str:
         + f"<p>Exact grouped cross-validation ({esc(cv['cv'])}, {cv['n_folds']} refits per law): "
         "each fold's specimens are left out, both laws are refitted on the rest, and the "
         "left-out specimens' deflections and collapse brackets are scored as new tubes of "
-        f"their group. <b>{esc(best)}</b> is preferred {verdict}; this verdict, not the "
+        "their group. Over the specimens the two runs treat differently "
+        f"<b>{esc(best)}</b> is preferred {verdict} (in groups with the same law in both "
+        "runs a difference is the refits' noise and the shared parameters'); this verdict, "
+        "not the "
         "PSIS-LOO table above, is the one to read where Pareto k is high. The standard "
         "error is over held-out specimens and leaves out the refits' Monte Carlo error.</p>"
     )

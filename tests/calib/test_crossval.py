@@ -377,8 +377,16 @@ def test_summarize_pairs_specimens_and_calls_decisive_differences():
     assert s["diff"] == pytest.approx(0.0) and s["better"] is None and not s["decisive"]
     assert out["total"]["n_specimens"] == 9 and out["n_folds"] == 3
     assert e["same_law"]  # no collapse_law recorded: nothing tells them apart
-    rows[0]["collapse_law"] = {"x": "load", "y": "displacement"}
-    assert not cv.summarize(rows, ["x", "y"], 3, "kfold:3")["by_group"][0]["same_law"]
+    assert out["differing"] is None  # no specimen told apart by the runs' laws
+    for r in rows[:5]:
+        r["collapse_law"] = {"x": "load", "y": "displacement"}
+    for r in rows[5:]:
+        r["collapse_law"] = {"x": "load", "y": "load"}
+    out = cv.summarize(rows, ["x", "y"], 3, "kfold:3")
+    assert not out["by_group"][0]["same_law"] and out["by_group"][1]["same_law"]
+    # the laws' own comparison: over the five specimens the runs treat differently only
+    assert out["differing"]["n_specimens"] == 5
+    assert out["differing"]["diff"] == pytest.approx(e["diff"])
 
 
 # --- PSIS-LOO reliability ------------------------------------------------------------

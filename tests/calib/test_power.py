@@ -130,7 +130,9 @@ def test_a_replication_by_grouped_refits_takes_the_verdict_of_the_refits(monkeyp
         straight = {"diff": 0.1, "se": 1.0, "better": "load", "decisive": False}
         return {
             "n_folds": 3,
-            "total": {"diff": -5.0, "se": 2.0, "better": "displacement", "decisive": True},
+            "total": {"diff": -0.5, "se": 2.0, "better": "displacement", "decisive": False},
+            # the verdict is over the tubes the two laws treat apart
+            "differing": {"diff": -5.0, "se": 2.0, "better": "displacement", "decisive": True},
             "by_group": [
                 {"material": "LDPE", "construction": "everted", **group},
                 {"material": "LDPE", "construction": "straight", **straight},

@@ -30,8 +30,10 @@ def test_demo_runs_its_six_stages_and_writes_the_report(
         row = {"n_specimens": 9, "elpd": {"load": -40.0, "displacement": -30.0}, "diff": -10.0}
         row |= {"se": 3.0, "better": "displacement", "decisive": True, "same_law": False}
         group = {"material": "LDPE", "construction": "everted", **row}
-        return {"cv": cv, "names": ["load", "displacement"], "n_folds": 5, "total": row,
-                "by_group": [group], "refit_s": 12.0}  # fmt: skip
+        # the laws differ only for the everted tubes: the verdict is theirs, not the total's
+        total = row | {"diff": -1.0, "se": 3.0, "better": "displacement", "decisive": False}
+        return {"cv": cv, "names": ["load", "displacement"], "n_folds": 5, "total": total,
+                "differing": row, "by_group": [group], "refit_s": 12.0}  # fmt: skip
 
     monkeypatch.setattr(crossval, "compare_cv", short_cv)
     out = tmp_path / "report"
@@ -50,6 +52,7 @@ def test_demo_runs_its_six_stages_and_writes_the_report(
         (["displacement", "load"], "kfold:5")
     ]
     assert "grouped cross-validation (kfold:5, 5 folds" in captured.err
+    assert "verdict where the laws differ: displacement\n" in captured.err
     assert "posterior under the preferred (displacement) law" in captured.out
     assert (out / "index.html").is_file()
     assert {p.name for p in out.glob("run_*.nc")} == {"run_load.nc", "run_displacement.nc"}
