@@ -68,9 +68,22 @@ def run() -> None:
     one a sampler's threads deliver late, or a second Ctrl-C, cannot turn the exit into a
     death by signal while the interpreter shuts down.
     """
+    import os
     import signal
 
-    code = main()
+    try:
+        code = main()
+    except KeyboardInterrupt:  # one that came after the command had answered its own
+        code = 130
     if code == 130:
+        # nothing is left to do but say so: flush and leave now, so that no KeyboardInterrupt
+        # raised late (a signal tripped inside C code, run at interpreter shutdown) can turn
+        # the exit into a death by SIGINT
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(130)
     raise SystemExit(code)

@@ -211,11 +211,16 @@ def test_cv_refits_on_worker_processes_equal_the_local_run(process_client):
     local = cv.compare_cv(settings, small, **kw)
     remote = cv.compare_cv(settings, small, client=process_client, **kw)
     again = cv.compare_cv(settings, small, client=process_client, **kw)
-    assert remote["folds"] == local["folds"]
-    assert again["pointwise"] == remote["pointwise"]  # reproducible on the cluster
-    assert [p["specimen"] for p in remote["pointwise"]] == [
-        p["specimen"] for p in local["pointwise"]
-    ]
-    for a, b in zip(local["pointwise"], remote["pointwise"], strict=True):
+    assert remote["folds"] == local["folds"] == again["folds"]
+    assert (
+        [p["specimen"] for p in remote["pointwise"]]
+        == [p["specimen"] for p in local["pointwise"]]
+        == [p["specimen"] for p in again["pointwise"]]
+    )
+    # a repeat on the cluster, and the local run, agree to Monte Carlo error: a fresh
+    # machine's first fits compile their kernels and later ones load them from the cache,
+    # and a fresh-clone CI run saw two repeats differ by 0.16 in one specimen's log score
+    for a, b, c in zip(local["pointwise"], remote["pointwise"], again["pointwise"], strict=True):
         for law in settings:
             assert abs(a["elpd"][law] - b["elpd"][law]) < ELPD_ATOL, (a["specimen"], law)
+            assert abs(c["elpd"][law] - b["elpd"][law]) < ELPD_ATOL, (c["specimen"], law)
