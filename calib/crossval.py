@@ -918,6 +918,23 @@ def summarize(pointwise: list[dict], names: list[str], n_folds: int, cv: str) ->
     }
 
 
+def table_rows(cv: dict) -> list[dict]:
+    """The rows a CV table shows: the total, the laws' own comparison, then each group.
+
+    Each is the summary row of :func:`summarize` with ``material`` and ``construction``
+    (``"total"``, or ``"laws"`` / ``"differ"`` for ``differing``) and ``verdict``: the
+    better run, or ``"undecided"``, with ``" (not decisive)"`` unless decisive.
+    """
+    rows = [{"material": "total", "construction": "", **cv["total"]}]
+    if cv.get("differing"):
+        rows.append({"material": "laws", "construction": "differ", **cv["differing"]})
+    rows += cv["by_group"]
+    return [
+        r | {"verdict": (r["better"] or "undecided") + ("" if r["decisive"] else " (not decisive)")}
+        for r in rows
+    ]
+
+
 def _refit_scores(
     train: xr.Dataset,
     held: xr.Dataset,

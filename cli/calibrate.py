@@ -358,13 +358,10 @@ def cv_lines(cvr: dict) -> list[str]:
         f"grouped cross-validation ({cvr['cv']}, {cvr['n_folds']} folds; held-out specimens "
         f"scored as new tubes; {a} minus {b}, positive favours {a}):"
     ]
-    rows = [{"material": "total", "construction": "", **cvr["total"]}]
-    if cvr.get("differing"):
-        rows.append({"material": "laws", "construction": "differ", **cvr["differing"]})
-    for r in [*rows, *cvr["by_group"]]:
-        verdict = (r["better"] or "undecided") + ("" if r["decisive"] else " (not decisive)")
-        if r["same_law"]:
-            verdict += " [same law in both runs]"
+    from ..calib.crossval import table_rows
+
+    for r in table_rows(cvr):
+        verdict = r["verdict"] + (" [same law in both runs]" if r["same_law"] else "")
         lines.append(
             f"  {r['material']:6} {r['construction']:9} n={r['n_specimens']:3d}  "
             f"elpd {r['elpd'][a]:9.2f} {r['elpd'][b]:9.2f}  "

@@ -277,17 +277,15 @@ def comparison_section(comparison: dict) -> str:
 def cv_section(cv: dict) -> str:
     """Exact grouped cross-validation of two runs (:func:`evertcal.calib.crossval.compare_cv`)."""
     a, b = cv["names"]
+    from ..calib.crossval import table_rows
+
     rows = []
-    head = [{"material": "total", "construction": "", **cv["total"]}]
-    if cv.get("differing"):
-        head.append({"material": "where the laws differ", "construction": "", **cv["differing"]})
-    for r in [*head, *cv["by_group"]]:
-        verdict = (r["better"] or "undecided") + ("" if r["decisive"] else " (not decisive)")
-        if r["same_law"]:
-            verdict += "; same law in both runs"
+    for r in table_rows(cv):
+        verdict = r["verdict"] + ("; same law in both runs" if r["same_law"] else "")
+        group = f"{r['material']} {r['construction']}".strip()
         rows.append(
             [
-                f"{r['material']} {r['construction']}".strip(),
+                "where the laws differ" if group == "laws differ" else group,
                 str(r["n_specimens"]),
                 f"{r['elpd'][a]:.1f}",
                 f"{r['elpd'][b]:.1f}",

@@ -387,6 +387,15 @@ def test_summarize_pairs_specimens_and_calls_decisive_differences():
     # the laws' own comparison: over the five specimens the runs treat differently only
     assert out["differing"]["n_specimens"] == 5
     assert out["differing"]["diff"] == pytest.approx(e["diff"])
+    # the rows a table shows: total, the laws' own comparison, then each group, with verdicts
+    rows = cv.table_rows(out)
+    assert [(r["material"], r["construction"]) for r in rows] == [
+        ("total", ""),
+        ("laws", "differ"),
+        ("A", "e"),
+        ("A", "s"),
+    ]
+    assert rows[2]["verdict"] == "x" and rows[3]["verdict"] == "undecided (not decisive)"
 
 
 # --- PSIS-LOO reliability ------------------------------------------------------------
