@@ -1,4 +1,4 @@
-"""Does the design work? Decision rates over synthetic truths, each refitted with one more tube.
+"""Does the design work? Decision rates over synthetic truths, each given one more tube.
 
 For each collapse law T and replication r:
 
@@ -10,13 +10,30 @@ For each collapse law T and replication r:
    parameter, Normal noise) at the design's top candidate for ``discriminate``
    (arm ``"best"``) and, separately, at the seed's set-up (arm ``"seed"``: a load
    sweep at L = 0.357 m, p = 10.34 kPa, 1 g steps).
-3. The tube's rows (in the CSV schema of :mod:`evertcal.datasets.schema`) are added
-   to the bundled table and both laws are refitted (:func:`evertcal.calib.fit.
-   calibrate`, nutpie, small: ``draws``, ``tune``, ``chains``).
-4. The comparison (:func:`evertcal.calib.fit.compare`, PSIS-LOO of the collapse
-   observations, the project's comparison) is *decisive and right* when it ranks T
-   first with an elpd difference above two standard errors, *wrong* when it ranks
-   the other law first by as much, and *undecided* otherwise.
+3. The tube's evidence under each law X is log p_X(y | D), D the bundled data:
+   the outcome's likelihood (:func:`evertcal.calib.design_core.outcome_loglik`,
+   the tube's own modulus and collapse parameter integrated out) averaged over
+   X's posterior draws, the truth's own draw left out. Where the draws'
+   importance weights degenerate (Pareto k above ArviZ's threshold for their
+   number), X is refitted with the tube added (:func:`evertcal.calib.fit.
+   calibrate`, small: ``draws``, ``tune``, ``chains``) and the evidence is bridge
+   sampling's between the old and the refitted draws
+   (:func:`evertcal.calib.design_refit.bridge_log_evidence`). The first ``check``
+   replications are refitted under both laws whatever their k: the record then
+   carries both estimates, so the reweighting is checked against refits.
+4. The verdict is the design's own (``discriminate``'s *decisive*,
+   :data:`evertcal.calib.design_core.DECISIVE`): from equal probabilities, the
+   tube's Bayes factor log p_T(y | D) - log p_other(y | D) makes the true law's
+   probability at least 0.95 (*right*), the other law's at least 0.95 (*wrong*),
+   or neither (*undecided*). Refitted evidence is used where there is one.
+
+Why a Bayes factor and not PSIS-LOO: the bundled runs' PSIS-LOO of the collapse
+observations has Pareto k of 1.3 to 6.7 after such a tube (an earlier form of this
+study recorded them), so a verdict by it rests on a broken approximation. The
+tube's evidence given the data is exact up to Monte Carlo error, needs no refit
+where the weights are sound, and is the quantity whose expectation the design
+ranks by: each arm's rate is set beside the design's predicted ``p_decisive``
+for that candidate, so the study also says whether the design's forecast holds.
 
 Each replication x arm is one task (:mod:`evertcal.calib.cluster`: ``workers`` or
 ``scheduler``; in this process otherwise). The rates are counts over replications,
@@ -74,34 +91,74 @@ def outcome_rows(candidate: Candidate, outcome: dict, i: int, specimen: str):
     return pd.DataFrame(rows)
 
 
-def _verdict(comparison: dict, truth: str) -> str:
-    first, second = comparison["ranking"][:2]
-    diff, se = -comparison["elpd_diff"][second], comparison["dse"][second]
-    if diff <= 2 * se:
-        return "undecided"
-    return "right" if first == truth else "wrong"
+LAWS = ("load", "displacement")
 
 
-def replicate(truth, draw, arm, candidate, run_path, seed, fit_kwargs) -> dict:
-    """One replication x arm: simulate a tube from ``draw`` of the truth's run, refit, compare."""
-    import pandas as pd
+def _verdict(log_bf: float) -> str:
+    """The design's rule: the true law's probability from 1/2 each, against DECISIVE."""
+    from scipy import special
 
-    from ..datasets import default_materials_path, default_path, load
-    from .design_core import group_draws, simulate
-    from .fit import calibrate, compare, load_run
-    from .model import Settings
+    from .design_core import DECISIVE
 
-    run = load_run(run_path)
-    p = group_draws(run, candidate.material, candidate.construction, np.array([draw]))
-    out = simulate(p, candidate, np.random.default_rng(seed))
-    frame = pd.read_csv(default_path())
-    new = outcome_rows(candidate, out, 0, f"{candidate.material}-{candidate.construction}-design")
-    ds = load(pd.concat([frame, new], ignore_index=True), materials=default_materials_path())
-    runs = {
-        law: calibrate(ds, Settings(collapse_law=law), seed=seed, progress=False, **fit_kwargs)
-        for law in ("load", "displacement")
+    post = float(special.expit(log_bf))
+    if post >= DECISIVE:
+        return "right"
+    if 1.0 - post >= DECISIVE:
+        return "wrong"
+    return "undecided"
+
+
+def _evidence(run, law, truth, draw, candidate, out, refit: bool, seed, fit_kwargs) -> dict:
+    """The evidence log p_law(y | D) of ``out``: reweighted; bridged if asked or if k fails."""
+    import time
+
+    from .crossval import good_k
+    from .design_core import _logmeanexp, group_draws, outcome_loglik, psis
+
+    n = run["posterior"].sizes["chain"] * run["posterior"].sizes["draw"]
+    inner = np.delete(np.arange(n), draw) if law == truth else np.arange(n)
+    p = group_draws(run, candidate.material, candidate.construction, inner)
+    ll = outcome_loglik(p, candidate, out)[0]
+    _, k = psis(ll[None, :])
+    entry = {
+        "reweighted": float(_logmeanexp(ll)),
+        "pareto_k": float(k[0]),
+        "good_k": float(good_k(inner.size)),
     }
-    comparison = compare(runs)
+    # k is NaN where the weights are too degenerate to fit a tail: flagged too
+    entry["flagged"] = not entry["pareto_k"] <= entry["good_k"]
+    entry["log_evidence"] = entry["reweighted"]
+    if refit or entry["flagged"]:
+        from .design_refit import _with_tube, bridge_log_evidence
+        from .fit import calibrate, run_settings
+
+        start = time.perf_counter()
+        ds = _with_tube(run, candidate, out, 0)
+        tree = calibrate(ds, run_settings(run), seed=seed, progress=False, **fit_kwargs)
+        p_new = group_draws(tree, candidate.material, candidate.construction)
+        entry["bridge"] = bridge_log_evidence(ll, outcome_loglik(p_new, candidate, out)[0])
+        entry["refit_s"] = time.perf_counter() - start
+        entry["log_evidence"] = entry["bridge"]
+    return entry
+
+
+def replicate(truth, draw, arm, candidate, runs, seed, fit_kwargs, refit=False) -> dict:
+    """One replication x arm: simulate a tube from ``draw`` of the truth's run; its Bayes factor.
+
+    ``runs`` maps each law to its run's path; ``refit``: refit both laws whatever k says.
+    """
+    from .design_core import group_draws, simulate
+    from .fit import load_run
+
+    trees = {law: load_run(runs[law]) for law in LAWS}
+    p = group_draws(trees[truth], candidate.material, candidate.construction, np.array([draw]))
+    out = simulate(p, candidate, np.random.default_rng(seed))
+    evidence = {
+        law: _evidence(trees[law], law, truth, draw, candidate, out, refit, seed, fit_kwargs)
+        for law in LAWS
+    }
+    other = LAWS[1 - LAWS.index(truth)]
+    log_bf = evidence[truth]["log_evidence"] - evidence[other]["log_evidence"]
     return {
         "truth": truth,
         "arm": arm,
@@ -109,10 +166,9 @@ def replicate(truth, draw, arm, candidate, run_path, seed, fit_kwargs) -> dict:
         "seed": int(seed),
         "collapse_step": int(out["k"][0]),
         "steps": int(candidate.steps()["load"].size),
-        "verdict": _verdict(comparison, truth),
-        "elpd_diff": {k: float(v) for k, v in comparison["elpd_diff"].items()},
-        "dse": {k: float(v) for k, v in comparison["dse"].items()},
-        "pareto_k_max": {k: float(v) for k, v in comparison["pareto_k_max"].items()},
+        "log_bf": float(log_bf),
+        "verdict": _verdict(log_bf),
+        "evidence": evidence,
     }
 
 
@@ -125,6 +181,7 @@ def study(
     draws: int = 300,
     tune: int = 300,
     chains: int = 2,
+    check: int = 0,
     workers=None,
     scheduler=None,
     progress=None,
@@ -134,7 +191,13 @@ def study(
 
     ``runs``: paths of the bundled data's load and displacement runs (fitted here, at
     the study's sampler settings, when not given; saved in ``out_dir`` or a temporary
-    directory). ``candidates``: default the bundled file.
+    directory). ``candidates``: default the bundled file. ``check``: the first ``check``
+    replications are refitted under both laws (module docstring, step 3).
+
+    Returns ``rates`` (per arm and truth, and per arm), ``predicted`` (the design's
+    ``p_decisive`` of each arm's candidate with its Monte Carlo error), ``check`` (the
+    reweighted against the bridged evidence where both exist), ``results`` (one record
+    per replication x arm) and the study's settings.
     """
     import tempfile
     from pathlib import Path
@@ -148,6 +211,10 @@ def study(
 
     if isinstance(replications, bool) or not isinstance(replications, int) or replications < 1:
         raise ValueError(f"replications must be an integer >= 1, got {replications!r}")
+    if isinstance(check, bool) or not isinstance(check, int) or not 0 <= check <= replications:
+        raise ValueError(
+            f"check must be an integer in [0, replications={replications}], got {check!r}"
+        )
     say = progress or (lambda m: None)
     fit_kwargs = {"draws": draws, "tune": tune, "chains": chains}
     folder = Path(out_dir or tempfile.mkdtemp(prefix="evertcal-design-study-"))
@@ -170,9 +237,16 @@ def study(
             runs[law] = str(save_run(tree, folder / f"run_{law}.nc"))
     trees = {law: load_run(path) for law, path in runs.items()}
     cands = candidates or load_candidates(default_candidates_path())
-    ranked = design([trees["load"], trees["displacement"]], cands, seed=seed)
-    best = cands[ranked["candidates"][0]["index"]]
+    pair = [trees["load"], trees["displacement"]]
+    ranked = design(pair, cands, seed=seed)
+    top = ranked["candidates"][0]
+    best = cands[top["index"]]
     say(f"top candidate: {best.label()}")
+    seed_row = design(pair, [SEED_CANDIDATE], seed=seed)["candidates"][0]
+    predicted = {
+        arm: {k: row.get(k) for k in ("p_decisive", "p_decisive_error", "utility", "mc_error")}
+        for arm, row in (("best", top), ("seed", seed_row))
+    }
     rng = np.random.default_rng(seed)
     items = []
     # replication-major, so that a study stopped early has both truths and both arms
@@ -181,10 +255,18 @@ def study(
             post = trees[truth]["posterior"]
             draw = int(rng.integers(post.sizes["chain"] * post.sizes["draw"]))
             for arm, cand in (("best", best), ("seed", SEED_CANDIDATE)):
-                items.append((truth, draw, arm, cand, runs[truth], seed + 1 + r, fit_kwargs))
+                item = (truth, draw, arm, cand, dict(runs), seed + 1 + r, fit_kwargs, r < check)
+                items.append(item)
     # each result as it comes, so a stopped study resumes: a replication's draw and seed
     # depend only on its index, so the results kept are those the same call would make
-    config = {"seed": seed, "sampler": fit_kwargs, "runs": runs, "best": best.label()}
+    config = {
+        "seed": seed,
+        "sampler": fit_kwargs,
+        "runs": runs,
+        "best": best.label(),
+        "verdict": "bayes factor of the tube (design_core.DECISIVE)",
+        "check": check,
+    }
     log = folder / "design_study_results.jsonl"
     kept = _kept_results(folder, config, log, say)
     todo = [it for it in items if _key(it) not in kept]
@@ -216,13 +298,48 @@ def study(
         "seed": SEED_CANDIDATE.conditions(),
         "sampler": fit_kwargs,
         "rates": rates,
+        "predicted": predicted,
+        "check": _check_summary(results),
         "results": results,
     }
 
 
 def _key(item) -> tuple:
-    truth, _draw, arm, _cand, _run, seed, _kw = item
+    truth, _draw, arm, _cand, _runs, seed, _kw, _refit = item
     return (seed, truth, arm)
+
+
+def _check_summary(results: list) -> dict:
+    """Reweighted against bridged evidence (nats) where a refit was made and k was sound.
+
+    ``fragile``: verdicts whose Bayes factor is closer to the decisive threshold
+    log(DECISIVE / (1 - DECISIVE)) than the two estimates of a flagged law's evidence are
+    to each other, so that the estimator's error could move them.
+    """
+    from .design_core import DECISIVE
+
+    edge = float(np.log(DECISIVE / (1.0 - DECISIVE)))
+    diffs, flagged, fragile = [], 0, 0
+    for r in results:
+        gaps = []
+        for e in r.get("evidence", {}).values():
+            if "bridge" not in e:
+                continue
+            if e["flagged"]:
+                flagged += 1
+                gaps.append(abs(e["reweighted"] - e["bridge"]))
+            else:
+                diffs.append(e["reweighted"] - e["bridge"])
+        if gaps and abs(abs(r["log_bf"]) - edge) < max(gaps):
+            fragile += 1
+    d = np.asarray(diffs)
+    return {
+        "n": int(d.size),
+        "refits_where_k_failed": flagged,
+        "fragile": fragile,
+        "mean_diff": float(d.mean()) if d.size else None,
+        "max_abs_diff": float(np.abs(d).max()) if d.size else None,
+    }
 
 
 def _same_config(folder, seed, fit_kwargs) -> bool:

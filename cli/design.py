@@ -156,6 +156,14 @@ def register(sub) -> None:
         default=30,
         help="--study: synthetic truths per law (default 30)",
     )
+    p.add_argument(
+        "--check",
+        type=int,
+        default=0,
+        metavar="N",
+        help="--study: also refit the first N replications under both laws, to check the "
+        "reweighted evidence against bridge sampling (default 0)",
+    )
     add_cluster_args(p, "replication")
     p.set_defaults(func=_cmd_design)
 
@@ -329,6 +337,7 @@ def _cmd_study(args) -> int:
         replications=args.replications,
         runs=runs,
         seed=args.seed,
+        check=args.check,
         workers=args.workers,
         scheduler=args.scheduler,
         progress=lambda m: print(m, file=sys.stderr, flush=True),
@@ -341,9 +350,22 @@ def _cmd_study(args) -> int:
     if args.json:
         print(dumps(result))
         return 0
+    print("decisive (the tube's Bayes factor takes the true law to >= 0.95 from 1/2 each)")
     for arm, r in result["rates"].items():
-        print(
-            f"{arm:12} decisive and right {r['right']}/{r['n']} = {r['rate']:.2f} "
+        line = (
+            f"{arm:22} right {r['right']}/{r['n']} = {r['rate']:.2f} +- {r['se']:.2f} "
             f"(wrong {r['wrong']}, undecided {r['undecided']})"
         )
+        pred = result["predicted"].get(arm)
+        if pred and pred.get("p_decisive") is not None:
+            line += f"; design predicted {pred['p_decisive']:.2f} +- {pred['p_decisive_error']:.2f}"
+        print(line)
+    c = result["check"]
+    if c["n"]:
+        print(
+            f"check: reweighted - bridged evidence over {c['n']} refits with sound k: "
+            f"mean {c['mean_diff']:+.3f}, max |.| {c['max_abs_diff']:.3f} nats"
+        )
+    if c["refits_where_k_failed"]:
+        print(f"refits where Pareto k failed: {c['refits_where_k_failed']}")
     return 0

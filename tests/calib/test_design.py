@@ -382,22 +382,76 @@ def test_a_simulated_tube_loads_as_a_sweep_with_its_bracket():
 
 
 @pytest.mark.parametrize(
-    ("ranking", "diff", "se", "truth", "verdict"),
+    ("log_bf", "verdict"),
     [
-        (["displacement", "load"], -9.0, 2.0, "displacement", "right"),
-        (["displacement", "load"], -9.0, 2.0, "load", "wrong"),
-        (["load", "displacement"], -3.0, 2.0, "load", "undecided"),  # within 2 se
+        (np.log(19.0) + 1e-6, "right"),  # posterior 19:1 = 0.95 for the true law
+        (-np.log(19.0) - 1e-6, "wrong"),
+        (np.log(19.0) - 1e-3, "undecided"),
+        (0.0, "undecided"),
     ],
 )
-def test_study_verdict_is_the_two_standard_error_rule(ranking, diff, se, truth, verdict):
+def test_study_verdict_is_the_designs_decisive_rule(log_bf, verdict):
+    """From 1/2 each, a log Bayes factor of log 19 takes a law to DECISIVE = 0.95."""
     from evertcal.calib.design_study import _verdict
 
-    comparison = {
-        "ranking": ranking,
-        "elpd_diff": {ranking[0]: 0.0, ranking[1]: diff},
-        "dse": {ranking[0]: 0.0, ranking[1]: se},
-    }
-    assert _verdict(comparison, truth) == verdict
+    assert dc.DECISIVE == 0.95
+    assert _verdict(log_bf) == verdict
+
+
+def test_study_evidence_reweights_and_refits_where_k_fails(monkeypatch):
+    """Sound weights: the evidence is log mean_j p(y | theta_j) over the draws, the truth's
+    own left out; degenerate ones (here k is NaN) are refitted and bridged."""
+    from evertcal.calib import design_refit, design_study, fit
+
+    run = known_run(collapse_factor=0.81, n=400)
+    rng = np.random.default_rng(3)
+    ll_sound = rng.normal(0.0, 0.1, 400)
+    calls = {"fits": 0}
+
+    def fake_ll(params, candidate, outcome):
+        n = params["modulus"].size
+        return (ll_sound[:n] if n < 400 else ll_sound)[None, :]
+
+    monkeypatch.setattr(dc, "outcome_loglik", fake_ll)
+    out = {"k": np.array([3])}
+    e = design_study._evidence(
+        run, "load", "load", 399, design_study.SEED_CANDIDATE, out, False, 1, {}
+    )
+    assert not e["flagged"] and "bridge" not in e
+    assert e["log_evidence"] == pytest.approx(special.logsumexp(ll_sound[:399]) - np.log(399))
+
+    degenerate = np.full(400, -np.inf)
+    degenerate[0] = 0.0  # one draw explains the outcome: no tail to fit
+
+    def fake_fit(ds, settings, seed, progress, **kw):
+        calls["fits"] += 1
+        return run
+
+    monkeypatch.setattr(dc, "outcome_loglik", lambda p, c, o: degenerate[None, :])
+    monkeypatch.setattr(design_refit, "_with_tube", lambda run, c, o, j: "data")
+    monkeypatch.setattr(fit, "calibrate", fake_fit)
+    monkeypatch.setattr(fit, "run_settings", lambda run: None)
+    monkeypatch.setattr(design_refit, "bridge_log_evidence", lambda old, new: -7.5)
+    e = design_study._evidence(
+        run, "load", "displacement", 0, design_study.SEED_CANDIDATE, out, False, 1, {}
+    )
+    assert e["flagged"] and calls["fits"] == 1 and e["log_evidence"] == -7.5
+    assert e["reweighted"] == pytest.approx(-np.log(400))
+
+
+def test_study_check_summary_compares_estimates_and_counts_fragile_verdicts():
+    from evertcal.calib.design_study import _check_summary
+
+    sound = {"reweighted": 1.0, "bridge": 1.2, "flagged": False}
+    bad = {"reweighted": 10.0, "bridge": 14.0, "flagged": True}
+    results = [
+        {"log_bf": 5.0, "evidence": {"load": sound, "displacement": bad}},  # 5 - log 19 < 4
+        {"log_bf": 50.0, "evidence": {"load": sound, "displacement": bad}},
+        {"log_bf": 0.1, "evidence": {"load": {"reweighted": 0.0, "flagged": False}}},
+    ]
+    c = _check_summary(results)
+    assert c["n"] == 2 and c["mean_diff"] == pytest.approx(-0.2)
+    assert c["refits_where_k_failed"] == 2 and c["fragile"] == 1
 
 
 def test_study_rates_count_and_refuse_no_replications():
@@ -408,6 +462,8 @@ def test_study_rates_count_and_refuse_no_replications():
     assert r["rate"] == 0.5 and r["se"] == pytest.approx(0.25)  # sqrt(0.5 * 0.5 / 4)
     with pytest.raises(ValueError, match="replications must be an integer >= 1"):
         study(0)
+    with pytest.raises(ValueError, match=r"check must be an integer in \[0, replications=2\]"):
+        study(2, check=3)
 
 
 def test_study_resumes_in_its_folder_and_refuses_another_configuration(tmp_path, monkeypatch):
@@ -424,7 +480,7 @@ def test_study_resumes_in_its_folder_and_refuses_another_configuration(tmp_path,
     )
     calls = []
 
-    def fake_replicate(truth, draw, arm, candidate, run_path, seed, fit_kwargs):
+    def fake_replicate(truth, draw, arm, candidate, runs, seed, fit_kwargs, refit):
         calls.append((seed, truth, arm, draw))
         if len(calls) == 5 and stop["now"]:
             raise KeyboardInterrupt  # stopped during the fifth replication

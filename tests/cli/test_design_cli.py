@@ -125,3 +125,28 @@ def test_three_runs_and_a_bad_probability_are_refused(files, capsys):
     with pytest.raises(SystemExit):
         main(["design", files["load"], "--prob-load", "2"])
     assert "--prob-load must be a number in (0, 1)" in capsys.readouterr().err
+
+
+def test_study_prints_rates_beside_the_designs_forecast(tmp_path, capsys, monkeypatch):
+    """``--study`` passes its sizes through and prints each arm's rate and prediction."""
+    from evertcal.calib import design_study
+
+    seen = {}
+
+    def fake_study(**kw):
+        seen.update(kw)
+        rate = {"n": 4, "right": 3, "wrong": 0, "undecided": 1, "rate": 0.75, "se": 0.2165}
+        return {
+            "rates": {"best": rate},
+            "predicted": {"best": {"p_decisive": 0.8, "p_decisive_error": 0.03}},
+            "check": {"n": 2, "mean_diff": 0.01, "max_abs_diff": 0.02, "refits_where_k_failed": 1},
+        }
+
+    monkeypatch.setattr(design_study, "study", fake_study)
+    args = ["design", "--study", "--replications", "2", "--check", "1", "--out", str(tmp_path)]
+    assert main(args) == 0
+    assert seen["replications"] == 2 and seen["check"] == 1
+    out = capsys.readouterr().out
+    assert "right 3/4 = 0.75 +- 0.22" in out and "design predicted 0.80 +- 0.03" in out
+    assert "over 2 refits with sound k" in out and "refits where Pareto k failed: 1" in out
+    assert json.loads((tmp_path / "design_study.json").read_text())["rates"]["best"]["n"] == 4
