@@ -35,6 +35,17 @@ Bridge sampling's p(y | theta) is :func:`~evertcal.calib.design_core.outcome_log
 the likelihood the refit's model gives the tube with its own modulus (and, for a
 straight tube near its hinge, its own collapse factor) integrated out.
 
+The refits take the fit engine's compile-once path (:class:`TubeRefitter`, over
+:class:`evertcal.calib.refit.Refitter`): one model per run and candidate is built
+on the run's data plus the candidate's tube padded to its whole step plan (every
+step but the last held, the last collapsed). An outcome that collapsed at step k
+fills the tube's first k deflections and its collapse bracket (copied from the
+loader's own reading of the outcome's rows) and gives the later deflections weight
+0, so the padded model's log-density is that of the model built on the outcome's
+rows (tested at fixed points). An outcome that survived the whole plan has one more
+held step than the template, and falls back to :func:`evertcal.calib.fit.calibrate`;
+so do settings the refit path cannot build (:func:`evertcal.calib.refit.supported`).
+
 Numpy and scipy; PyMC only through the refits.
 """
 
@@ -43,7 +54,13 @@ from __future__ import annotations
 import numpy as np
 from scipy import special
 
-__all__ = ["bridge_log_evidence", "outcome_values", "refit_candidate", "stratified"]
+__all__ = [
+    "TubeRefitter",
+    "bridge_log_evidence",
+    "outcome_values",
+    "refit_candidate",
+    "stratified",
+]
 
 _LOG = np.log
 
@@ -169,6 +186,102 @@ def _with_tube(run, candidate, outcome, j: int):
     return both
 
 
+class TubeRefitter:
+    """Refits of ``run``'s data with one tube of ``candidate`` added, compiled once.
+
+    ``fit(outcome, j, **sampler)`` returns the refit's DataTree for outcome ``j`` (its
+    ``attrs["refit_path"]`` says ``"compiled once"`` or ``"calibrate"`` and why).
+    """
+
+    def __init__(self, run, candidate):
+        from .fit import run_settings
+        from .refit import Refitter, supported
+
+        self.run, self.candidate = run, candidate
+        self.settings = run_settings(run)
+        self.name = f"{candidate.material}-{candidate.construction}-new"
+        self.n_steps = int(candidate.steps()["load"].size)
+        s = self.n_steps
+        template = {  # every step but the last held, the last collapsed
+            "y": np.full((1, s), 1e-3),
+            "held": (np.arange(s) < s - 1)[None, :],
+            "k": np.array([s - 1]),
+        }
+        self.template = _with_tube(run, candidate, template, 0)
+        from .model import prepare
+
+        md = prepare(self.template)
+        self.reason = supported(md, self.settings)
+        self.refitter = None if self.reason else Refitter(md, self.settings)
+
+    def padded(self, outcome, j: int):
+        """(ModelData of the template's structure, weights) for outcome ``j``; None if it cannot.
+
+        The tube's deflections and bracket are the loader's reading of the outcome's rows;
+        the template's later deflections get weight 0. Every other row must agree with
+        the template's (ValueError otherwise: the data are not the template's).
+        """
+        import dataclasses
+
+        from .model import prepare
+
+        if self.refitter is None or int(outcome["k"][j]) >= self.n_steps:
+            return None
+        md_t = self.refitter.data
+        md_k = prepare(_with_tube(self.run, self.candidate, outcome, j))
+        if md_k.specimens != md_t.specimens or not md_k.collapse:
+            return None
+        sp = md_t.specimens.index(self.name)
+        tip_t, tip_k = md_t.tip, md_k.tip
+        mine_t, mine_k = np.flatnonzero(tip_t["spec"] == sp), np.flatnonzero(tip_k["spec"] == sp)
+        rest_t, rest_k = np.flatnonzero(tip_t["spec"] != sp), np.flatnonzero(tip_k["spec"] != sp)
+        if mine_k.size > mine_t.size or not np.array_equal(tip_t["y"][rest_t], tip_k["y"][rest_k]):
+            raise ValueError(
+                "the outcome's data are not the template's: rows other than the tube's differ"
+            )
+        tip = dict(tip_t)
+        for key, v in tip_t.items():
+            if isinstance(v, np.ndarray) and v.shape == (tip_t["n"],) and v.dtype.kind == "f":
+                v = v.copy()
+                v[mine_t[: mine_k.size]] = tip_k[key][mine_k]
+                tip[key] = v
+        keep = np.ones(tip_t["n"])
+        keep[mine_t[mine_k.size :]] = 0.0
+        c_t, c_k = md_t.collapse, md_k.collapse
+        row_t = np.flatnonzero(c_t["spec"] == sp)
+        row_k = np.flatnonzero(c_k["spec"] == sp)
+        if row_t.size != 1 or row_k.size != 1 or c_t["n"] != c_k["n"]:
+            return None
+        collapse = dict(c_t)
+        for key, v in c_t.items():
+            if (
+                isinstance(v, np.ndarray)
+                and v.shape == (c_t["n"],)
+                and key not in ("spec", "sweep")
+            ):
+                v = v.copy()
+                v[row_t] = c_k[key][row_k]
+                collapse[key] = v
+        return dataclasses.replace(md_t, tip=tip, collapse=collapse), {"tip": keep}
+
+    def fit(self, outcome, j: int, *, seed: int = 0, draws=300, tune=300, chains=2):
+        """The refit of outcome ``j``: compiled once where the padding applies, else calibrate."""
+        from .fit import calibrate
+
+        padded = self.padded(outcome, j)
+        sampler = {"draws": int(draws), "tune": int(tune), "chains": int(chains)}
+        if padded is None:
+            ds = _with_tube(self.run, self.candidate, outcome, j)
+            tree = calibrate(ds, self.settings, seed=seed, progress=False, **sampler)
+            why = self.reason or "the outcome's tube is not of the padded template's structure"
+            tree.attrs["refit_path"] = f"calibrate ({why})"
+            return tree
+        md, weights = padded
+        tree = self.refitter.fit(md, weights=weights, seed=seed, **sampler)
+        tree.attrs["refit_path"] = "compiled once"
+        return tree
+
+
 def refit_candidate(
     d, runs, i: int, m: int, *, fit_kwargs: dict, seed: int = 0, progress=None
 ) -> dict:
@@ -179,7 +292,6 @@ def refit_candidate(
     flagged and refitted, the fits made and the reweighted utility it replaces.
     """
     from .design_core import DECISIVE, group_draws, outcome_loglik
-    from .fit import calibrate, run_settings
 
     if isinstance(m, bool) or not isinstance(m, int) or m < 2:
         raise ValueError(f"refit must be an integer >= 2 (outcomes per run), got {m!r}")
@@ -188,6 +300,7 @@ def refit_candidate(
     rng = np.random.default_rng([seed, i])
     probs = np.asarray(d.probs, dtype=np.float64)
     parts, errs, decisive, per_source, fits = [], [], [], [], 0
+    tubes: dict = {}
     for a in range(len(runs)):
         values = outcome_values(d, i, a)
         flags = flagged_outcomes(d, i, a)
@@ -205,10 +318,9 @@ def refit_candidate(
                 if d.goal != "discriminate" and b != a:
                     continue
                 say(f"refit {c.label()}: outcome {j} of the {d.names[a]} law, run {d.names[b]}")
-                ds = _with_tube(runs[b], c, outcome, int(j))
-                tree = calibrate(
-                    ds, run_settings(runs[b]), seed=seed + 1 + int(j), progress=False, **fit_kwargs
-                )
+                if b not in tubes:  # compiled once per run for this candidate
+                    tubes[b] = TubeRefitter(runs[b], c)
+                tree = tubes[b].fit(outcome, int(j), seed=seed + 1 + int(j), **fit_kwargs)
                 fits += 1
                 one = {k: v[j : j + 1] for k, v in outcome.items()}
                 if d.goal == "discriminate":

@@ -129,17 +129,29 @@ def _evidence(run, law, truth, draw, candidate, out, refit: bool, seed, fit_kwar
     entry["flagged"] = not entry["pareto_k"] <= entry["good_k"]
     entry["log_evidence"] = entry["reweighted"]
     if refit or entry["flagged"]:
-        from .design_refit import _with_tube, bridge_log_evidence
-        from .fit import calibrate, run_settings
+        from .design_refit import bridge_log_evidence
 
         start = time.perf_counter()
-        ds = _with_tube(run, candidate, out, 0)
-        tree = calibrate(ds, run_settings(run), seed=seed, progress=False, **fit_kwargs)
+        tree = _tube_refitter(run, law, candidate).fit(out, 0, seed=seed, **fit_kwargs)
         p_new = group_draws(tree, candidate.material, candidate.construction)
         entry["bridge"] = bridge_log_evidence(ll, outcome_loglik(p_new, candidate, out)[0])
         entry["refit_s"] = time.perf_counter() - start
+        entry["refit_path"] = str(tree.attrs.get("refit_path", ""))
         entry["log_evidence"] = entry["bridge"]
     return entry
+
+
+_REFITTERS: dict = {}
+
+
+def _tube_refitter(run, law: str, candidate):
+    """One compiled refit model per law and candidate in this process (the compile-once path)."""
+    from .design_refit import TubeRefitter
+
+    key = (law, candidate.label(), run.attrs.get("settings"))
+    if key not in _REFITTERS:
+        _REFITTERS[key] = TubeRefitter(run, candidate)
+    return _REFITTERS[key]
 
 
 def replicate(truth, draw, arm, candidate, runs, seed, fit_kwargs, refit=False) -> dict:

@@ -401,7 +401,7 @@ def test_study_verdict_is_the_designs_decisive_rule(log_bf, verdict):
 def test_study_evidence_reweights_and_refits_where_k_fails(monkeypatch):
     """Sound weights: the evidence is log mean_j p(y | theta_j) over the draws, the truth's
     own left out; degenerate ones (here k is NaN) are refitted and bridged."""
-    from evertcal.calib import design_refit, design_study, fit
+    from evertcal.calib import design_refit, design_study
 
     run = known_run(collapse_factor=0.81, n=400)
     rng = np.random.default_rng(3)
@@ -423,14 +423,17 @@ def test_study_evidence_reweights_and_refits_where_k_fails(monkeypatch):
     degenerate = np.full(400, -np.inf)
     degenerate[0] = 0.0  # one draw explains the outcome: no tail to fit
 
-    def fake_fit(ds, settings, seed, progress, **kw):
-        calls["fits"] += 1
-        return run
+    class FakeRefitter:
+        def __init__(self, run, candidate):
+            pass
+
+        def fit(self, outcome, j, seed, **kw):
+            calls["fits"] += 1
+            return run
 
     monkeypatch.setattr(dc, "outcome_loglik", lambda p, c, o: degenerate[None, :])
-    monkeypatch.setattr(design_refit, "_with_tube", lambda run, c, o, j: "data")
-    monkeypatch.setattr(fit, "calibrate", fake_fit)
-    monkeypatch.setattr(fit, "run_settings", lambda run: None)
+    monkeypatch.setattr(design_refit, "TubeRefitter", FakeRefitter)
+    monkeypatch.setattr(design_study, "_REFITTERS", {})
     monkeypatch.setattr(design_refit, "bridge_log_evidence", lambda old, new: -7.5)
     e = design_study._evidence(
         run, "load", "displacement", 0, design_study.SEED_CANDIDATE, out, False, 1, {}

@@ -112,8 +112,6 @@ def test_a_design_tube_is_added_to_the_runs_own_data(hand_design):
 def test_refit_candidate_takes_the_flagged_stratum_from_the_refits(hand_design, monkeypatch):
     # the refits and the bridge are stubbed: this checks which outcomes are refitted, how
     # often, and that the utility is the stratified mean of the module docstring
-    from evertcal.calib import fit
-
     runs, d = hand_design
     flags = [design_refit.flagged_outcomes(d, 0, a) for a in (0, 1)]
     forced = [np.zeros(12, bool) for _ in (0, 1)]
@@ -121,8 +119,16 @@ def test_refit_candidate_takes_the_flagged_stratum_from_the_refits(hand_design, 
         f[[1, 4, 7, 9]] = True  # four flagged outcomes per law, whatever the hand runs give
     monkeypatch.setattr(design_refit, "flagged_outcomes", lambda d, i, a: forced[a])
     fits = []
-    monkeypatch.setattr(design_refit, "_with_tube", lambda run, c, out, j: None)
-    monkeypatch.setattr(fit, "calibrate", lambda ds, settings, **kw: fits.append(kw) or runs[0])
+    built = []
+
+    class FakeTube:  # the compile-once refit, stubbed: one per run and candidate
+        def __init__(self, run, candidate):
+            built.append(run)
+
+        def fit(self, outcome, j, **kw):
+            return fits.append(kw) or runs[0]
+
+    monkeypatch.setattr(design_refit, "TubeRefitter", FakeTube)
     evidence = {0: -1.0, 1: -3.0}  # log p_X(y | D) per run X, from the stub
     calls = []
 
@@ -137,6 +143,7 @@ def test_refit_candidate_takes_the_flagged_stratum_from_the_refits(hand_design, 
     r = design_refit.refit_candidate(d, runs, 0, 3, fit_kwargs={"draws": 5, "tune": 5, "chains": 1})
     # 3 of the 4 flagged outcomes per law, each refitted under both laws
     assert len(fits) == 12 and r["refit"]["fits"] == 12 and len(calls) == 12
+    assert len(built) == 2  # each run's model compiled once, not once per fit
     assert [s["refitted"] for s in r["refit"]["sources"]] == [3, 3]
     assert [s["flagged"] for s in r["refit"]["sources"]] == [4, 4]
     want = []
@@ -161,3 +168,86 @@ def test_design_refuses_a_refit_of_one(hand_design):
     runs, d = hand_design
     with pytest.raises(ValueError, match=r"refit must be 0 or an integer >= 2"):
         design(runs, d.candidates, n_sim=12, refit=1)
+
+
+def _bundled_run(law: str):
+    """A run-shaped tree holding the bundled data and the settings of ``law`` (no draws)."""
+    import json
+
+    import xarray as xr
+
+    from evertcal.calib.model import Settings
+    from evertcal.datasets import load_default
+
+    tree = xr.DataTree()
+    tree["evertcal_data"] = xr.DataTree(load_default())
+    tree.attrs["settings"] = json.dumps(Settings(collapse_law=law).to_dict())
+    return tree
+
+
+def _seed_outcome(k: int):
+    """Held deflections of the seed's sweep at E = 0.25 GPa, collapsed at step ``k``."""
+    from evertcal.calib.design_study import SEED_CANDIDATE
+    from evertcal.forward import tip_deflection
+
+    st = SEED_CANDIDATE.steps()
+    s = st["load"].size
+    y = tip_deflection(
+        st["load"], st["length"], st["pressure"], st["radius"], st["thickness"], 2.5e8
+    )
+    y = np.where(np.isfinite(y), y, 0.1)  # beyond the hinge: any finite reading
+    held = np.arange(s) < k
+    return {"y": np.where(held, y, 0.0)[None, :], "held": held[None, :], "k": np.array([k])}
+
+
+@pytest.mark.parametrize("law", ["load", "displacement"])
+@pytest.mark.parametrize("k", [0, 5, 11])
+def test_a_padded_tube_has_the_log_density_of_the_model_built_on_its_rows(law, k):
+    """The compile-once refit of a design tube: the template's structure, with the tube's
+    first k deflections and its bracket filled in and the later steps at weight 0, has
+    the log-density and gradient of the model built on the outcome's own rows."""
+    import pymc as pm
+    import pytensor
+
+    from evertcal.calib.design_study import SEED_CANDIDATE
+    from evertcal.calib.fit import run_settings
+    from evertcal.calib.model import build_model, prepare
+
+    run = _bundled_run(law)
+    tube = design_refit.TubeRefitter(run, SEED_CANDIDATE)
+    assert tube.refitter is not None, tube.reason
+    out = _seed_outcome(k)
+    md, weights = tube.padded(out, 0)
+    assert weights["tip"].sum() == weights["tip"].size - (tube.n_steps - 1 - k)
+    model = tube.refitter.model
+    pm.set_data(tube.refitter.values(md, weights=weights), model=model)
+    fresh = build_model(
+        prepare(design_refit._with_tube(run, SEED_CANDIDATE, out, 0)), run_settings(run)
+    )
+
+    def logp_grad(m):
+        lp = m.logp()
+        return pytensor.function(
+            m.value_vars, [lp, *pytensor.grad(lp, m.value_vars)], mode="FAST_COMPILE"
+        ), [v.name for v in m.value_vars]
+
+    (f_pad, names), (f_fresh, names_fresh) = logp_grad(model), logp_grad(fresh)
+    assert sorted(names) == sorted(names_fresh)
+    rng = np.random.default_rng(k)
+    ip = fresh.initial_point()
+    point = {n: v + 0.1 * rng.standard_normal(np.shape(v)) for n, v in ip.items()}
+    a = f_pad(**{n: point[n] for n in names})
+    b = f_fresh(**{n: point[n] for n in names_fresh})
+    assert float(a[0]) == pytest.approx(float(b[0]), rel=1e-9)
+    ga = dict(zip(names, a[1:], strict=True))
+    gb = dict(zip(names_fresh, b[1:], strict=True))
+    for n in names:
+        np.testing.assert_allclose(ga[n], gb[n], rtol=1e-7, atol=1e-9 * np.abs(gb[n]).max() + 1e-12)
+
+
+def test_a_tube_that_outlasts_its_plan_falls_back_to_calibrate():
+    from evertcal.calib.design_study import SEED_CANDIDATE
+
+    tube = design_refit.TubeRefitter(_bundled_run("load"), SEED_CANDIDATE)
+    assert tube.padded(_seed_outcome(tube.n_steps), 0) is None  # one more held step
+    assert tube.padded(_seed_outcome(tube.n_steps - 1), 0) is not None
