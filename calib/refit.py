@@ -55,6 +55,19 @@ accuracy > 0, from Settings or a data column: their latents per sweep are built
 from the data). :func:`supported` says why; callers fall back to
 :func:`evertcal.calib.fit.calibrate`.
 
+Padding to a step plan
+----------------------
+A sweep ends at its collapse, so datasets of one experiment (SBC's replications, a
+design tube's outcomes) differ in how many steps each sweep holds, hence in
+structure. :func:`pad` puts such a dataset into the structure of a *template*: the
+same specimens and sweeps, every sweep held through its whole plan and the
+collapse brackets present. Each sweep's rows fill the template's first rows of
+that sweep (their conditions must be the template's: the same plan), the rest get
+weight 0, and each bracket's values (ends, whether each exists, conditions) are
+copied in; a sweep without a bracket gets bracket weight 0. At those weights the
+log-density is that of the model built on the dataset itself (tested at fixed
+points), so one compiled model serves every replication.
+
 Compile cache
 -------------
 nutpie compiles the logp through PyTensor's numba backend; whether a second
@@ -79,6 +92,7 @@ __all__ = [
     "check_structure",
     "data_values",
     "keep_weights",
+    "pad",
     "shared_data",
     "structure",
     "supported",
@@ -279,6 +293,91 @@ def keep_weights(data: ModelData, leave_out=(), weights: dict | None = None) -> 
             k = k * given
         out[f"{w}_keep"] = k
     return out
+
+
+def _groups(term: dict) -> dict:
+    """Row indices of a term by sweep, in row order."""
+    out: dict = {}
+    for i, g in enumerate(np.asarray(term["sweep"])):
+        out.setdefault(int(g), []).append(i)
+    return {g: np.asarray(v) for g, v in out.items()}
+
+
+def pad(template: ModelData, data: ModelData) -> tuple[ModelData, dict]:
+    """``data`` in ``template``'s structure, and the weights (module docstring, "Padding").
+
+    Returns ``(padded, weights)``: ``padded`` has the template's index arrays and the
+    data's values; ``weights`` maps ``"tip"`` and ``"collapse"`` to 0/1 arrays for
+    :func:`keep_weights`. Raises ValueError when ``data`` is not of the template's
+    experiment: other specimens, groups or sweeps, a term other than the tip
+    deflections and the collapse brackets, more held steps than the template's
+    plan, or conditions that differ from the template's at a step.
+    """
+    import dataclasses
+
+    for what in ("materials", "constructions", "specimens", "sweeps"):
+        if list(getattr(template, what)) != list(getattr(data, what)):
+            raise ValueError(f"pad: the data's {what} are not the template's")
+    for name in ("slope", "profile", "obstacle"):
+        if _term(template, name) or _term(data, name):
+            raise ValueError(
+                f"pad covers the tip and collapse terms only; the {name} term is present"
+            )
+    if not template.tip:
+        raise ValueError("pad: the template has no tip deflections")
+    t, d = template.tip, data.tip or {"n": 0, "sweep": np.zeros(0, int)}
+    tip = dict(t)
+    keep = np.zeros(int(t["n"]))
+    floats = list(DATA_KEYS["tip"])
+    for key in floats:
+        tip[key] = np.array(t[key], dtype=np.float64, copy=True)
+    t_rows = _groups(t)
+    for g, rows in _groups(d).items():
+        slots = t_rows.get(g, np.zeros(0, int))
+        if rows.size > slots.size:
+            raise ValueError(
+                f"pad: sweep {data.sweeps[g]!r} holds {rows.size} steps, the template's plan "
+                f"{slots.size}"
+            )
+        slots = slots[: rows.size]
+        for key in CONDITIONS:
+            if not np.allclose(d[key][rows], t[key][slots], rtol=1e-12, atol=0.0):
+                raise ValueError(
+                    f"pad: sweep {data.sweeps[g]!r}'s {key} at its steps is not the template's plan"
+                )
+        for key in floats:
+            tip[key][slots] = d[key][rows]
+        keep[slots] = 1.0
+    weights = {"tip": keep}
+    padded = {"tip": tip}
+    if template.collapse:
+        tc, dc = template.collapse, data.collapse or {"n": 0, "sweep": np.zeros(0, int)}
+        n = int(tc["n"])
+        # the values per bracket (not the index arrays), as lists: a copy of each
+        values = {
+            key: list(v)
+            for key, v in tc.items()
+            if key not in INDEX_KEYS and isinstance(v, np.ndarray) and v.shape == (n,)
+        }
+        where = {int(g): i for i, g in enumerate(tc["sweep"])}
+        c_keep = np.zeros(n)
+        for j, g in enumerate(np.asarray(dc["sweep"])):
+            if int(g) not in where:
+                raise ValueError(f"pad: the template has no bracket for sweep {data.sweeps[g]!r}")
+            i = where[int(g)]
+            for key in values:
+                values[key][i] = dc[key][j]
+            c_keep[i] = 1.0
+        collapse = dict(tc)
+        for key, v in values.items():
+            collapse[key] = np.asarray(
+                v, dtype=tc[key].dtype if tc[key].dtype.kind != "U" else None
+            )
+        weights["collapse"] = c_keep
+        padded["collapse"] = collapse
+    elif data.collapse:
+        raise ValueError("pad: the data have collapse brackets, the template none")
+    return dataclasses.replace(template, **padded), weights
 
 
 class Refitter:

@@ -105,15 +105,19 @@ the central 50 % and 90 % intervals of the draws (ranks 25..74 and 5..94 of
 
 Cost
 ----
-A replication is one :func:`~evertcal.calib.fit.calibrate` call, and it is
-compile-bound: about 5 s (load law) to 8 s (displacement law) of CPU once
-warm, of which sampling 2 x 1500 steps takes 1-2 s. Reusing one compiled model
-across replications (``pm.Data`` and nutpie's ``with_data``) is not possible
-from here: ``build_model`` writes the data into the graph as constants, and the
-number of held steps, hence every term's shape, changes from one dataset to
-the next. So :func:`run` spreads replications over worker processes instead:
-one ``dask.distributed`` task per replication, on a local cluster (``workers``) or a
-running scheduler (``scheduler``), as a design sweep runs (:mod:`evertcal.calib.cluster`).
+A replication compiled its own model through :func:`~evertcal.calib.fit.calibrate`
+(``Sampler(refit=False)``): about 4-7 s once warm, most of it compilation, since the
+number of held steps, hence every term's shape, changes from one dataset to the
+next. By default it refits one compiled model per design and process instead
+(:func:`refitter`): the design's template holds every sweep through its whole plan,
+and each replication's data are padded into it (:func:`evertcal.calib.refit.pad`:
+later steps at weight 0, brackets copied; the log-density is the model's on the
+replication's own data, tested). After the first compile a replication takes about
+0.5 s (measured on the load law's default design, 6 replications each way: 0.4-0.7 s
+against 3.7-6.7 s, with the same divergences and ESS). :func:`run` can also spread
+replications over worker processes (each compiles once): one ``dask.distributed``
+task per replication, on a local cluster (``workers``) or a running scheduler
+(``scheduler``), as a design sweep runs (:mod:`evertcal.calib.cluster`).
 """
 
 from __future__ import annotations
@@ -168,6 +172,14 @@ N_RANKED_DRAWS = 99
 """Posterior draws kept per replication: ranks run over 0..99."""
 COVERAGE_LEVELS = (0.5, 0.9)
 """Nominal central-interval levels of the coverage table."""
+CI_REPS = 100
+"""Replications per law of the CI-size run. The 90 % coverage test's power (exact
+binomial, at 5 %) against a posterior whose sd is a factor r off the right one is,
+at 20 / 100 replications: r = 0.5: 0.96 / 1.00; r = 0.7: 0.58 / 0.98; r = 0.8:
+0.32 / 0.72; r = 1.5 (too wide): 0.00 / 0.99 (a test recomputes these). At 20 a
+posterior half again too wide passed always; at 100 it fails, and so does one 30 %
+too narrow. Each replication refits one compiled model (``Sampler.refit``), about
+0.5 s against 4-7 s compiling its own, so 100 per law cost about what 20 did."""
 N_NULL = 20000  # simulated null statistics of the ECDF test: p-values to about +-0.001 at 0.01
 LOAD_PLAN_G = tuple(float(g) for g in range(4, 41))  # 4..40 g: up to 2.1 Q_max
 DISPLACEMENT_PLAN_G = tuple(float(g) for g in range(4, 19))  # 4..18 g: up to 0.947 Q_max
@@ -662,6 +674,51 @@ class Sampler:
     tune: int = 1000
     chains: int = 2
     n_ranked: int = N_RANKED_DRAWS
+    #: fit through one compiled model per design and process (:func:`refitter`), or
+    #: compile every replication's own (:func:`evertcal.calib.fit.calibrate`)
+    refit: bool = True
+
+
+def template_frame(design: Design) -> pd.DataFrame:
+    """Every sweep of ``design`` held through its whole plan, no collapse: the refit template.
+
+    Its deflections (1 mm) are placeholders: a replication's own values replace them,
+    and its steps beyond its collapse get weight 0 (:func:`evertcal.calib.refit.pad`).
+    """
+    loads = design.loads()
+    rows = [
+        {
+            "material": design.material,
+            "construction": c,
+            "specimen": name,
+            "scene": "load_sweep",
+            "step": j,
+            "load_N": float(q),
+            "length_m": design.length,
+            "pressure_Pa": design.pressure,
+            "radius_m": design.radius,
+            "thickness_m": design.thickness,
+            "tip_deflection_m": 1e-3,
+            "collapsed": 0,
+        }
+        for c, name in design.specimen_names()
+        for j, q in enumerate(loads)
+    ]
+    return pd.DataFrame(rows)
+
+
+_REFITTERS: dict = {}
+
+
+def refitter(design: Design):
+    """The compiled model of ``design``'s experiment, built once per process."""
+    from .model import prepare
+    from .refit import Refitter
+
+    if design not in _REFITTERS:
+        template = prepare(load_dataset(design, template_frame(design)))
+        _REFITTERS[design] = Refitter(template, design.settings())
+    return _REFITTERS[design]
 
 
 def replicate(design: Design, rep: int, seed: int = 0, sampler: Sampler | None = None) -> dict:
@@ -684,15 +741,17 @@ def replicate(design: Design, rep: int, seed: int = 0, sampler: Sampler | None =
     frame, params, tries = simulate_accepted(design, rng)
     ds = load_dataset(design, frame)
     quantities = design.quantities()
-    tree = calibrate(
-        ds,
-        design.settings(),
-        draws=sampler.draws,
-        tune=sampler.tune,
-        chains=sampler.chains,
-        seed=int(rng.integers(2**31 - 1)),
-        progress=False,
-    )
+    fit_kw = {"draws": sampler.draws, "tune": sampler.tune, "chains": sampler.chains}
+    fit_kw["seed"] = int(rng.integers(2**31 - 1))
+    if sampler.refit:
+        from .model import prepare
+        from .refit import pad
+
+        model = refitter(design)
+        data, weights = pad(model.data, prepare(ds))
+        tree = model.fit(data, weights=weights, **fit_kw)
+    else:
+        tree = calibrate(ds, design.settings(), progress=False, **fit_kw)
     truth = truth_values(design, params)
     ranks = rank_statistics(tree, truth, quantities, sampler.n_ranked)
     post = tree["posterior"].to_dataset()
@@ -714,6 +773,7 @@ def replicate(design: Design, rep: int, seed: int = 0, sampler: Sampler | None =
         "n_draws": int(post.sizes["chain"] * post.sizes["draw"]),
         "wall_s": time.perf_counter() - t0,
         "cpu_s": time.process_time() - c0,
+        "path": "refit" if sampler.refit else "calibrate",
     }
 
 

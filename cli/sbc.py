@@ -11,8 +11,9 @@ line per replication goes to stderr as it finishes. The exit status is 1 when a
 check fails. ``--workers N`` (a local dask cluster) or ``--scheduler ADDRESS`` run one
 replication per task (:mod:`evertcal.calib.cluster`); by default they run in turn here.
 
-The default size runs in CI (20 replications per law of 3-4 short sweeps,
-2 chains x 500 draws); ``--full`` runs 200 replications with longer chains.
+The default size runs in CI (100 replications per law of 3-4 short sweeps,
+2 chains x 500 draws: :data:`evertcal.calib.sbc.CI_REPS` says why 100); ``--full``
+runs 200 replications with longer chains.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from .args import Choices, add_choice, add_cluster_args, add_json, add_seed, qua
 
 __all__ = ["register"]
 
-CI = {"reps": 20, "draws": 500, "tune": 1000}
+CI = {"reps": 100, "draws": 500, "tune": 1000}  # calib.sbc.CI_REPS
 FULL = {"reps": 200, "draws": 1000, "tune": 1000}
 
 

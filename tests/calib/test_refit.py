@@ -222,3 +222,58 @@ def test_a_refit_agrees_with_a_fresh_fit(ds):
         se = np.sqrt(az.mcse(pa[[v]])[v] ** 2 + az.mcse(pb[[v]])[v] ** 2)
         z = np.abs(ma - mb) / se
         assert float(z.max()) < 4.5, (v, z.values)
+
+
+# --- padding to a step plan (SBC's replications) -----------------------------------------
+
+
+@pytest.mark.parametrize("law", ["load", "displacement"])
+def test_a_padded_replication_has_the_log_density_of_its_own_model(law):
+    """SBC's datasets end each sweep at its collapse; padded into the design's template
+    (every step held, no collapse) with the later steps at weight 0 and the brackets copied,
+    the compiled template has the log-density and gradient of the model built on the data."""
+    from evertcal.calib import sbc
+
+    design = sbc.Design.default(law)
+    template = prepare(sbc.load_dataset(design, sbc.template_frame(design)))
+    refit = build_model(template, design.settings(), refit=True)
+    f_refit = _logp_grad_fn(refit)
+    for rep in (0, 1):
+        frame, _, _ = sbc.simulate_accepted(design, np.random.default_rng([7, rep]))
+        data = prepare(sbc.load_dataset(design, frame))
+        assert data.tip["n"] < template.tip["n"]  # the sweeps did end early
+        padded, weights = rf.pad(template, data)
+        assert weights["tip"].sum() == data.tip["n"]
+        pm.set_data(
+            {
+                **rf.data_values(padded, design.settings()),
+                **rf.keep_weights(padded, weights=weights),
+            },
+            model=refit,
+        )
+        fresh = build_model(data, design.settings())
+        point = _point(fresh, seed=rep + 3)
+        a, ga = f_refit(point)
+        b, gb = _logp_grad(fresh, point)
+        assert a == pytest.approx(b, rel=1e-9)
+        ga, gb = _flat(ga), _flat(gb)
+        np.testing.assert_allclose(ga, gb, rtol=1e-7, atol=1e-9 * np.abs(gb).max())
+
+
+def test_pad_refuses_data_of_another_experiment(ds):
+    from evertcal.calib import sbc
+
+    design = sbc.Design.default("load")
+    template = prepare(sbc.load_dataset(design, sbc.template_frame(design)))
+    with pytest.raises(ValueError, match="pad: the data's materials are not the template's"):
+        rf.pad(template, prepare(ds))
+    longer = sbc.Design.default("load", loads_g=tuple(float(g) for g in range(4, 42)))
+    more = prepare(sbc.load_dataset(longer, sbc.template_frame(longer)))
+    with pytest.raises(ValueError, match=r"holds 38 steps, the template's plan 37"):
+        rf.pad(template, more)
+    heavier = sbc.Design.default("load", loads_g=tuple(float(g) for g in range(5, 42)))
+    other = prepare(sbc.load_dataset(heavier, sbc.template_frame(heavier)))
+    with pytest.raises(ValueError, match="load at its steps is not the template's plan"):
+        rf.pad(template, other)
+    with pytest.raises(ValueError, match="pad covers the tip and collapse terms only"):
+        rf.pad(prepare(ds), prepare(ds))

@@ -450,15 +450,18 @@ def workers():
 @pytest.mark.slow
 @pytest.mark.parametrize("law", ["load", "displacement"])
 def test_ci_size_sbc_passes(law, workers):
-    # 20 replications of 3-4 short sweeps, 2 chains x 500 draws thinned to 99. Each law's
-    # verdict holds its family-wise false-alarm rate at 0.5 % (Bonferroni over its
-    # uniformity and coverage tests), so a correct model and sampler fail this pair of
-    # tests with probability at most 1 %.
-    res = sbc.run(sbc.Design.default(law), 20, seed=0, alpha=0.005, executor=workers)
+    # CI_REPS (100) replications of 3-4 short sweeps, 2 chains x 500 draws thinned to 99,
+    # each a refit of one compiled model per worker. Each law's verdict holds its
+    # family-wise false-alarm rate at 0.5 % (Bonferroni over its uniformity and coverage
+    # tests), so a correct model and sampler fail this pair of tests with probability at
+    # most 1 %.
+    n = sbc.CI_REPS
+    res = sbc.run(sbc.Design.default(law), n, seed=0, alpha=0.005, executor=workers)
     assert res["passed"], res["failures"]
-    assert len(res["replications"]) == 20
+    assert len(res["replications"]) == n
+    assert {r["path"] for r in res["replications"]} == {"refit"}
     for q in res["quantities"]:
-        assert len(res["ranks"][q]) == 20
+        assert len(res["ranks"][q]) == n
         assert all(0 <= r <= sbc.N_RANKED_DRAWS for r in res["ranks"][q])
 
 
@@ -471,11 +474,35 @@ def _ranks(rng, n_rep, sd_ratio, n_draws=sbc.N_RANKED_DRAWS):
     return rng.binomial(n_draws, st.norm.cdf(z / sd_ratio))
 
 
+def _coverage_power(n_rep: int, ratio: float, w: int = 90) -> float:
+    """The 90 % coverage test's power at 5 % against a posterior sd ``ratio`` x the right one.
+
+    The middle w of the 100 ranks hold the truth with q = P(Phi(z / ratio) in [lo, lo + w) / 100),
+    z ~ N(0, 1); the exact binomial test's rejection region at n_rep gives the power.
+    """
+    n_ranks = sbc.N_RANKED_DRAWS + 1
+    lo = (n_ranks - w) // 2
+    q = stats.norm.cdf(stats.norm.ppf((lo + w) / n_ranks) * ratio) - stats.norm.cdf(
+        stats.norm.ppf(lo / n_ranks) * ratio
+    )
+    ks = np.arange(n_rep + 1)
+    rejects = np.array([stats.binomtest(int(k), n_rep, w / n_ranks).pvalue < 0.05 for k in ks])
+    return float(stats.binom.pmf(ks, n_rep, q)[rejects].sum())
+
+
+def test_the_ci_size_has_power_where_twenty_had_none():
+    # why CI_REPS is 100 (its docstring's figures): against a posterior 50 % too wide, 20
+    # replications never reject; 100 almost always do, and likewise 30 % too narrow
+    assert _coverage_power(20, 1.5) < 0.01 and _coverage_power(sbc.CI_REPS, 1.5) > 0.95
+    assert _coverage_power(20, 0.7) < 0.6 and _coverage_power(sbc.CI_REPS, 0.7) > 0.95
+    assert _coverage_power(sbc.CI_REPS, 0.8) > 0.7
+
+
 def test_the_ci_size_checks_catch_a_posterior_with_its_sd_halved():
-    # the CI-size run ranks 20 replications per law; a posterior half as wide as it should
-    # be must fail there (power), and a calibrated one must pass about 95 % of the time
+    # a CI-size run of ranks; a posterior half as wide as it should be must fail there
+    # (power), and a calibrated one must pass about 95 % of the time
     rng = np.random.default_rng(2026)
-    n_rep, trials = 20, 200
+    n_rep, trials = sbc.CI_REPS, 200
     ecdf_reject = {1.0: 0, 0.5: 0}
     cover_reject = {1.0: 0, 0.5: 0}
     for ratio in (1.0, 0.5):
@@ -488,20 +515,12 @@ def test_the_ci_size_checks_catch_a_posterior_with_its_sd_halved():
     size_max = 0.05 + 3 * np.sqrt(0.05 * 0.95 / trials)
     assert ecdf_reject[1.0] / trials < size_max
     assert cover_reject[1.0] / trials < size_max
-    # power against sd halved. The 90 % interval (the middle w = 90 of 100 ranks) then holds
-    # the truth with probability q = P(Phi(2 z) in [0.05, 0.95)) ~ P(|z| < 0.82) = 0.59; the
-    # exact binomial test's power at n = 20 follows from that (computed here, about 0.96)
-    w, n_ranks = 90, sbc.N_RANKED_DRAWS + 1
-    lo = (n_ranks - w) // 2
-    q = stats.norm.cdf(stats.norm.ppf((lo + w) / n_ranks) / 2) - stats.norm.cdf(
-        stats.norm.ppf(lo / n_ranks) / 2
-    )
-    ks = np.arange(n_rep + 1)
-    rejects = np.array([stats.binomtest(int(k), n_rep, w / n_ranks).pvalue < 0.05 for k in ks])
-    power = float(stats.binom.pmf(ks, n_rep, q)[rejects].sum())
-    assert power > 0.9
+    # power against sd halved: the 90 % interval holds the truth with probability
+    # q = P(Phi(2 z) in [0.05, 0.95)) ~ P(|z| < 0.82) = 0.59 instead of 0.9
+    power = _coverage_power(n_rep, 0.5)
+    assert power > 0.99
     sd = np.sqrt(power * (1 - power) / trials)
     assert abs(cover_reject[0.5] / trials - power) < 4 * sd + 0.02  # 0.02: q's rank rounding
-    # the ECDF test spreads its power over every rank; at 20 replications it rejects about
-    # 70 % of such runs (measured), so it is only asked to reject most of them
-    assert ecdf_reject[0.5] / trials > 0.5
+    # the ECDF test spreads its power over every rank (about 70 % at 20 replications,
+    # measured); at the CI size it must reject nearly all such runs
+    assert ecdf_reject[0.5] / trials > 0.95
