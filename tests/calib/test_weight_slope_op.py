@@ -72,5 +72,7 @@ def test_the_slope_ops_gradient_is_the_forward_models_derivative(law):
 
 
 def test_the_op_refuses_an_unknown_quantity():
-    with pytest.raises(ValueError, match=r"quantity must be one of \('tip', 'slope'\), got 'x'"):
+    with pytest.raises(
+        ValueError, match=r"quantity must be one of \('tip', 'slope', 'profile'\), got 'x'"
+    ):
         WeightedTipOp("comer", "x")
