@@ -14,9 +14,11 @@ Terms, each built only when its observables are present:
     Q L^2 / (2 pi E_s t R^3) g(xi_L / s_s) with noise ``sigma_slope`` (with
     ``self_weight = "data"``, slope(Q, w) - slope(0, w) at pressure p s_s).
 ``marker``
-    Marker deflections of the profile scene (known load) and of the obstacle
-    scene (unknown load: one latent root variable per imposed displacement,
-    tied to the imposed tip displacement), Normal with noise ``sigma_marker``.
+    Marker deflections of the profile scene (known load; with ``self_weight =
+    "data"`` read from the sagging tube, y(x; Q, w) - y(x; 0, w) at pressure p s_s)
+    and of the obstacle scene (unknown load: one latent root variable per imposed
+    displacement, tied to the imposed tip displacement), Normal with noise
+    ``sigma_marker``.
 ``collapse``
     One censored observation per sweep (load, length, pressure and profile
     scenes): the critical condition lies between the last step that held and
@@ -759,7 +761,16 @@ def build_model(data: ModelData, settings: Settings, functions=None, *, refit: b
             hx, gx = deflection_factor(zx, law), slope_factor(zx, law)
             return hl[step] - r**3 * hx - 1.5 * r * (gl[step] - r * r * gx), hl
 
-        if data.profile:
+        if data.profile and weighted:  # y(x; Q, w) - y(x; 0, w) at p s (calib/physics.py)
+            d = data.profile
+            sp = d["spec"]
+            cond = (d[k] for k in ("load", "length", "pressure", "radius", "thickness"))
+            mu = physics.weighted_profile_mean(
+                d["x"], *cond, d["weight"], e_s[sp], scale_s[sp], law
+            )
+            mu = discrepancy(mu, d["load"], d["length"], d["pressure"], d["radius"], sp)
+            observe("marker", mu, sigma_m, d["y"], "marker_obs", "profile")
+        elif data.profile:
             d = data.profile
             h = d["head"]  # the first marker row of each step
             zeta = pt.minimum(

@@ -64,14 +64,20 @@ reads ``Settings.discrepancy`` when that option exists.
 
 The tip-slope term takes the weight as the tip deflection does: slope(Q, w) -
 slope(0, w) = p s L / (E t) G(A / s, B / s), the slope integral of the same Op
-(:func:`weighted_slope_mean`). The profile-marker and obstacle terms are
-weightless only: a dataset with w > 0 on their rows raises ``ValueError`` under
-``"data"`` rather than fitting them with the wrong physics.
+(:func:`weighted_slope_mean`). So does the profile-marker term (the profile
+scene's load is known): a marker at x0 from the tip is read from the unloaded,
+already sagging tube, as the tip deflection is,
+y(x0; Q, w) - y(x0; 0, w) = s p L^2 / (E t) P(A / s, B / s, x0 / L), with P the
+integral_r0^1 (r - r0) kappa dr of the same Op (:func:`weighted_profile_mean`).
+The obstacle term is weightless only: a dataset with w > 0 on its rows raises
+``ValueError`` under ``"data"`` rather than fitting it with the wrong physics.
 
 Beyond the hinge the deflection is capped as the weightless model's is: where the
 root moment reaches XI_CAP pi p R^3 / pi (of the scaled law) it is evaluated at the
 pressure that brings the root back to the cap, y = s p L^2 / (E t k) F(k A / s, k B / s)
 with k = XI_CAP / ((A + B) / s); at w = 0 this is today's pref h(XI_CAP) exactly.
+The slope and the markers are capped the same way (at the same k for every marker of
+a step), so that at w = 0 a marker is today's pref times the profile shape at XI_CAP.
 """
 
 from __future__ import annotations
@@ -88,6 +94,8 @@ __all__ = [
     "record",
     "run_record",
     "weighted_data",
+    "weighted_profile_mean",
+    "weighted_slope_mean",
     "weighted_tip_mean",
 ]
 
@@ -104,19 +112,12 @@ def weighted_data(data, settings):
     """
     if settings.self_weight == "off":
         return data
-    for name, term in (("profile", data.profile),):
-        if term and np.any(term["weight"] > 0):
-            raise ValueError(
-                f"self_weight='data' covers the tip deflections and slopes and the collapse "
-                f"brackets; the {name} term's rows have weight_per_length > 0 "
-                f"(up to {float(term['weight'].max())!r} N/m), which that term does not "
-                "model: leave those rows out, or use self_weight='off'"
-            )
     if data.obstacle and np.any(data.obstacle["weight"] > 0):
         raise ValueError(
-            "self_weight='data' covers the tip deflections and slopes and the collapse "
-            "brackets; the obstacle term's rows have weight_per_length > 0, which that "
-            "term does not model: leave those rows out, or use self_weight='off'"
+            "self_weight='data' covers the tip deflections, slopes and profile markers and "
+            "the collapse brackets; the obstacle term's rows have weight_per_length > 0 "
+            f"(up to {float(data.obstacle['weight'].max())!r} N/m), which that term does not "
+            "model: leave those rows out, or use self_weight='off'"
         )
     if not data.collapse:
         return data
@@ -139,6 +140,29 @@ def weighted_tip_mean(q, length, p, r, t, w, e, scale, law):
     k = pt.switch(tot > XI_CAP, XI_CAP / tot, 1.0)
     f = weighted_deflection(a * k, b * k, law)
     return scale * p * length**2 / (e * t * k) * f, tot * k
+
+
+def weighted_profile_mean(x, q, length, p, r, t, w, e, scale, law):
+    """y(x; Q, w) - y(x; 0, w) at pressure p s of markers at x from the tip, capped as the tip's.
+
+    y = s p L^2 / (E t k) P(k A / s, k B / s, x / L)
+    (:func:`evertcal.calib.weight_ops.weighted_profile`), k = 1 below the cap and
+    XI_CAP / ((A + B) / s) beyond it, as :func:`weighted_tip_mean`: at w = 0 this is the
+    weightless model's Q L^3 / (3 pi E t R^3) (h_L - r^3 h_x - 3/2 r (g_L - r^2 g_x)) at
+    xi_L = min(A / s, XI_CAP), r = x / L.
+    """
+    import pytensor.tensor as pt
+
+    from .model import XI_CAP
+    from .weight_ops import weighted_profile
+
+    pr3 = p * r**3
+    a = q * length / pr3 / scale
+    b = w * length**2 / (2.0 * pr3) / scale
+    tot = a + b
+    k = pt.switch(tot > XI_CAP, XI_CAP / tot, 1.0)
+    f = weighted_profile(a * k, b * k, x / length, law)
+    return scale * p * length**2 / (e * t * k) * f
 
 
 def weighted_slope_mean(q, length, p, r, t, w, e, scale, law):

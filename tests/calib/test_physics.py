@@ -1,4 +1,4 @@
-"""Physics options of the model: self-weight in the tip and collapse terms."""
+"""Physics options of the model: self-weight in the tip, slope, marker and collapse terms."""
 
 from __future__ import annotations
 
@@ -179,13 +179,89 @@ def test_weighted_slope_term_equals_forward_with_weight(weighted):
     assert abs(light.sum() - want) > 1.0  # the weight moves the term
 
 
-def test_weighted_markers_are_refused(weighted):
+@pytest.fixture(scope="module")
+def profile():
     ds = load_default()
-    prof = ds.isel(obs=np.flatnonzero(ds["scene"].values == "profile")).copy()
-    prof["weight_per_length"] = prof["weight_per_length"] * 0 + W
-    with pytest.raises(ValueError, match="profile term's rows have weight_per_length > 0"):
-        build_model(prepare(prof), Settings(self_weight="data"))
-    build_model(prepare(prof), Settings())  # the weightless model still builds
+    return ds.isel(obs=np.flatnonzero(ds["scene"].values == "profile"))
+
+
+def _weigh(ds):
+    ds = ds.copy()
+    w = np.where(ds["construction"].values.astype(str) == "everted", W, W / 2)
+    ds["weight_per_length"] = ("obs", w)
+    return ds
+
+
+def test_weight_zero_is_todays_marker_term(profile):
+    data = prepare(profile)
+    assert data.profile["n"] > 0 and not np.any(data.profile["weight"])
+    off, on = build_model(data, Settings()), build_model(data, Settings(self_weight="data"))
+    point = _point(off)
+    np.testing.assert_allclose(
+        on.point_logps(point)["marker"], off.point_logps(point)["marker"], rtol=EXACT_RTOL
+    )
+    np.testing.assert_allclose(on.compile_logp()(point), off.compile_logp()(point), rtol=EXACT_RTOL)
+    g_on, g_off = on.compile_dlogp()(point), off.compile_dlogp()(point)
+    np.testing.assert_allclose(g_on, g_off, rtol=1e-10, atol=1e-10 * np.abs(g_off).max())
+
+
+@pytest.mark.parametrize("refit", [False, True])
+def test_weighted_marker_term_equals_forward_with_weight(profile, refit):
+    # the profile scene's markers, read from the sagging tube at pressure p s: the forward
+    # model's weighted deflection_profile (x from the tip, as the data's position)
+    data = prepare(_weigh(profile))
+    model = build_model(data, Settings(self_weight="data"), refit=refit)
+    point = _point(build_model(data, Settings(self_weight="data")))
+    f_s, log_e, sigma_m = _values(
+        model, ["specimen_collapse_factor", "specimen_log_modulus", "sigma_marker"], point
+    )
+    scale = 1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH)
+    d, sp = data.profile, data.profile["spec"]
+    assert np.all(d["weight"] > 0)
+    cond = (d["load"], d["length"], d["pressure"] * scale[sp], d["radius"], d["thickness"])
+    mu = forward.deflection_profile(d["x"], *cond, np.exp(log_e[sp]), weight_per_length=d["weight"])
+    assert np.all(np.isfinite(mu))  # every step below the cap, where both are the same law
+    want = stats.norm.logpdf(d["y"], mu, sigma_m).sum()
+    logps = model.point_logps(point, round_vals=14)
+    np.testing.assert_allclose(logps["marker"], want, rtol=1e-10)
+    light = stats.norm.logpdf(
+        d["y"], forward.deflection_profile(d["x"], *cond, np.exp(log_e[sp])), sigma_m
+    )
+    assert abs(light.sum() - want) > 1.0  # the weight moves the term
+
+
+def test_weighted_logp_gradient_with_markers_equals_finite_differences(profile):
+    model = build_model(prepare(_weigh(profile)), Settings(self_weight="data"))
+    point = _point(model, seed=4)
+    logp, dlogp = model.compile_logp(), model.compile_dlogp()
+    names = [v.name for v in model.value_vars]
+    sizes = [int(np.prod(point[n].shape)) for n in names]
+    flat = np.concatenate([np.ravel(point[n]) for n in names])
+    grad = dlogp(point)
+
+    def at(x):
+        out, k = {}, 0
+        for n, s in zip(names, sizes, strict=True):
+            out[n] = x[k : k + s].reshape(point[n].shape)
+            k += s
+        return logp(out)
+
+    rng = np.random.default_rng(0)
+    h = 1e-6
+    for _ in range(4):  # directional derivatives along random directions
+        u = rng.normal(size=flat.size)
+        u /= np.linalg.norm(u)
+        fd = (at(flat + h * u) - at(flat - h * u)) / (2 * h)
+        assert fd == pytest.approx(grad @ u, rel=1e-5, abs=1e-3)
+
+
+def test_weighted_obstacle_markers_are_refused():
+    ds = load_default()
+    obst = ds.isel(obs=np.flatnonzero(ds["scene"].values == "obstacle")).copy()
+    obst["weight_per_length"] = obst["weight_per_length"] * 0 + W
+    with pytest.raises(ValueError, match="obstacle term's rows have weight_per_length > 0"):
+        build_model(prepare(obst), Settings(self_weight="data"))
+    build_model(prepare(obst), Settings())  # the weightless model still builds
 
 
 @pytest.mark.parametrize(
