@@ -183,7 +183,7 @@ def _with_weight(ds, w, resample=False, seed=3):
     return out
 
 
-WEIGHTED = HELD[:3]  # the profile scene's rows are weightless only (calib/physics.py)
+WEIGHTED = HELD  # the profile specimen scores its collapse bracket (markers are not scored)
 
 
 @pytest.mark.parametrize("law", ["load", "displacement"])

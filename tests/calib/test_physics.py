@@ -14,7 +14,7 @@ from evertcal import forward
 from evertcal.calib import likelihood as lk
 from evertcal.calib import physics
 from evertcal.calib.fit import run_settings
-from evertcal.calib.model import SMOOTH, Settings, build_model, prepare
+from evertcal.calib.model import SMOOTH, XI_CAP, Settings, build_model, prepare
 from evertcal.datasets import load_default
 from evertcal.datasets.intervals import collapse_intervals
 
@@ -228,6 +228,51 @@ def test_weighted_marker_term_equals_forward_with_weight(profile, refit):
         d["y"], forward.deflection_profile(d["x"], *cond, np.exp(log_e[sp])), sigma_m
     )
     assert abs(light.sum() - want) > 1.0  # the weight moves the term
+
+
+def test_markers_beyond_the_hinge_are_capped_as_the_tip(profile):
+    # the plain law (s = 1) with the loads raised past the hinge: at w = 0 the weighted
+    # term is today's (pref times the shape at XI_CAP); with w > 0 a capped step is the
+    # forward model's profile at the pressure p / k that brings its root moment back to
+    # XI_CAP, k = XI_CAP / (A + B) (calib/physics.py)
+    ds = profile.copy()
+    ds["load"] = ds["load"] * 1.3
+    light, heavy = prepare(ds), prepare(_weigh(ds))
+    d = heavy.profile
+    xi = (d["load"] * d["length"] + d["weight"] * d["length"] ** 2 / 2) / (
+        d["pressure"] * d["radius"] ** 3
+    )
+    assert np.any(xi > XI_CAP) and np.any(xi < XI_CAP)
+    hinge = {"straight_near_hinge": "hinge"}
+    off = build_model(light, Settings(**hinge))
+    on = build_model(light, Settings(self_weight="data", **hinge))
+    point = _point(off)
+    np.testing.assert_allclose(
+        on.point_logps(point)["marker"], off.point_logps(point)["marker"], rtol=EXACT_RTOL
+    )
+    model = build_model(heavy, Settings(self_weight="data", **hinge))
+    log_e, sigma_m = _values(model, ["specimen_log_modulus", "sigma_marker"], point)
+    k = np.where(xi > XI_CAP, XI_CAP / xi, 1.0)
+    cond = (d["load"], d["length"], d["pressure"] / k, d["radius"], d["thickness"])
+    sp = d["spec"]
+    mu = forward.deflection_profile(d["x"], *cond, np.exp(log_e[sp]), weight_per_length=d["weight"])
+    want = stats.norm.logpdf(d["y"], mu, sigma_m)
+    got = model.point_logps(point, round_vals=14)["marker"]
+    # at the cap the deflection moves xi_L / (2 (pi - xi_L)) eps ~ 1e-7 relative per ulp of
+    # xi_L (forward/weight.py), and the two routes form xi_L with a few ulps between them
+    np.testing.assert_allclose(got, want.sum(), rtol=1e-6)
+    # marker by marker (the term's logp is dominated by the huge capped deflections)
+    e = np.exp(log_e[sp])
+    one = np.ones(d["n"])
+    mean = physics.weighted_profile_mean(
+        d["x"], d["load"], d["length"], d["pressure"], d["radius"], d["thickness"],
+        d["weight"], e, one, "comer",
+    ).eval()  # fmt: skip
+    capped = xi > XI_CAP
+    # near the root a marker is a difference of nearby numbers: digits of the tip's size
+    tip = np.abs(mu[~capped]).max()
+    np.testing.assert_allclose(mean[~capped], mu[~capped], rtol=1e-12, atol=1e-13 * tip)
+    np.testing.assert_allclose(mean[capped], mu[capped], rtol=1e-6)
 
 
 def test_weighted_logp_gradient_with_markers_equals_finite_differences(profile):
