@@ -15,6 +15,8 @@ on (``Settings(self_weight="data")``, w = 0.07 N/m on every row: the weighted Op
 of :mod:`evertcal.calib.weight_ops`) against the same model weightless (the
 universal Ops), in one process, alternating, and reports the ratio; and, under
 ``op``, the Ops alone (value and gradient per point, weighted against weightless).
+Under ``profile`` the same two measurements for the profile-marker term: the model
+on the bundled profile scene, and the marker means alone over the same markers.
 """
 
 from __future__ import annotations
@@ -65,23 +67,13 @@ def _time_logp_dlogp(model, reps: int = 20000) -> dict:
     }
 
 
-def self_weight_cost(reps: int = 2000, rounds: int = 5, weight: float = 0.07) -> dict:
-    """The logp + gradient time of the calibration model with and without self-weight.
-
-    Both models are built from the bundled load, length and pressure sweeps; the
-    weighted one has ``weight`` N/m on every row. ``rounds`` alternating timings of
-    ``reps`` evaluations each; the ratio is of the medians, so a burst of load on the
-    shared machine moves both.
-    """
+def _scene_models(scenes, weight: float) -> dict:
+    """The logp + gradient functions of the bundled ``scenes``, weightless and with ``weight``."""
     from ..calib.model import Settings, build_model, prepare
     from ..datasets import load_default
 
     ds = load_default()
-    ds = ds.isel(
-        obs=np.flatnonzero(
-            np.isin(ds["scene"].values, ["load_sweep", "length_sweep", "pressure_sweep"])
-        )
-    )
+    ds = ds.isel(obs=np.flatnonzero(np.isin(ds["scene"].values, scenes)))
     heavy = ds.copy()
     heavy["weight_per_length"] = ("obs", np.full(ds.sizes["obs"], weight))
     fns = {}
@@ -94,6 +86,11 @@ def self_weight_cost(reps: int = 2000, rounds: int = 5, weight: float = 0.07) ->
         x = np.concatenate([np.ravel(model.initial_point()[v.name]) for v in f._grad_vars])
         f(x)
         fns[name] = (f, x)
+    return {"data": prepare(ds), "fns": fns}
+
+
+def _alternate(fns: dict, reps: int, rounds: int) -> dict:
+    """Median time per call in us of each ``(f, x)``, timed in alternating rounds."""
     times: dict[str, list[float]] = {k: [] for k in fns}
     for _ in range(rounds):
         for name, (f, x) in fns.items():
@@ -101,14 +98,36 @@ def self_weight_cost(reps: int = 2000, rounds: int = 5, weight: float = 0.07) ->
             for _ in range(reps):
                 f(x)
             times[name].append((time.perf_counter() - t0) / reps * 1e6)
-    med = {k: float(np.median(v)) for k, v in times.items()}
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def self_weight_cost(reps: int = 2000, rounds: int = 5, weight: float = 0.07) -> dict:
+    """The logp + gradient time of the calibration model with and without self-weight.
+
+    Both models are built from the bundled load, length and pressure sweeps; the
+    weighted one has ``weight`` N/m on every row. ``rounds`` alternating timings of
+    ``reps`` evaluations each; the ratio is of the medians, so a burst of load on the
+    shared machine moves both. ``profile``: the same for the bundled profile scene
+    (markers and collapse brackets), and the marker Ops alone (:func:`_profile_op_cost`).
+    """
+    sweeps = _scene_models(["load_sweep", "length_sweep", "pressure_sweep"], weight)
+    med = _alternate(sweeps["fns"], reps, rounds)
+    prof = _scene_models(["profile"], weight)
+    med_p = _alternate(prof["fns"], reps, rounds)
     return {
         "op": _op_cost(rounds=rounds),
-        "tip_rows": int(prepare(ds).tip["n"]),
+        "tip_rows": int(sweeps["data"].tip["n"]),
         "weight_per_length_N_m": weight,
         "weightless_logp_dlogp_us": med["weightless"],
         "self_weight_logp_dlogp_us": med["self_weight"],
         "ratio": med["self_weight"] / med["weightless"],
+        "profile": {
+            "op": _profile_op_cost(rounds=rounds),
+            "marker_rows": int(prof["data"].profile["n"]),
+            "weightless_logp_dlogp_us": med_p["weightless"],
+            "self_weight_logp_dlogp_us": med_p["self_weight"],
+            "ratio": med_p["self_weight"] / med_p["weightless"],
+        },
     }
 
 
@@ -136,6 +155,17 @@ def _op_cost(n: int = 100_000, rounds: int = 5) -> dict:
             (0.93 * xi, 0.07 * xi),
         ),
     }
+    med = _per_point(fns, n, rounds)
+    return {
+        "n": n,
+        "weightless_ns_per_point": med["weightless"],
+        "self_weight_ns_per_point": med["self_weight"],
+        "ratio": med["self_weight"] / med["weightless"],
+    }
+
+
+def _per_point(fns: dict, n: int, rounds: int) -> dict:
+    """Median time per point in ns of each ``(fn, args)`` over ``n`` points, alternating."""
     times: dict[str, list[float]] = {k: [] for k in fns}
     for fn, args in fns.values():
         fn(*args)
@@ -144,11 +174,52 @@ def _op_cost(n: int = 100_000, rounds: int = 5) -> dict:
             t0 = time.perf_counter()
             fn(*args)
             times[name].append((time.perf_counter() - t0) / n * 1e9)
-    med = {k: float(np.median(v)) for k, v in times.items()}
+    return {k: float(np.median(v)) for k, v in times.items()}
+
+
+def _profile_op_cost(n: int = 100_000, per_step: int = 10, rounds: int = 5) -> dict:
+    """Value + gradient of n marker means: the weighted profile Op against the weightless shape.
+
+    Weightless, as :mod:`evertcal.calib.model` builds a marker: A / (3 pi) (h_L - r^3 h_x -
+    3/2 r (g_L - r^2 g_x)) with h_L, g_L once per step and h_x, g_x once per marker (the
+    universal Ops), and its gradient in the step's xi_L. Weighted: P(A, B, r0) per marker
+    (:func:`evertcal.calib.weight_ops.weighted_profile`, which evaluates the root's
+    integrals at every marker), gradient in the step's A and B. ``per_step`` markers per
+    step (the bundled profile scene has 10), at r0 uniform in [0, 1); the steps' xi_L
+    uniform in (pi/2, 3), split A = 0.93 xi, B = 0.07 xi as in :func:`_op_cost`.
+    """
+    import pytensor
+    import pytensor.tensor as pt
+
+    from ..calib.ops import deflection_factor, slope_factor
+    from ..calib.weight_ops import weighted_profile
+
+    rng = np.random.default_rng(1)
+    steps = n // per_step
+    xi = rng.uniform(np.pi / 2 + 1e-3, 3.0, steps)
+    step = np.repeat(np.arange(steps), per_step)
+    r = rng.uniform(0.0, 1.0, steps * per_step)
+    z, a, b = pt.dvector("z"), pt.dvector("a"), pt.dvector("b")
+    hl, gl = deflection_factor(z), slope_factor(z)
+    zx = r * z[step]
+    shape = (
+        hl[step] - r**3 * deflection_factor(zx) - 1.5 * r * (gl[step] - r * r * slope_factor(zx))
+    )
+    light = (z[step] / (3 * np.pi) * shape).sum()
+    heavy = weighted_profile(a[step], b[step], r).sum()
+    fns = {
+        "weightless": (pytensor.function([z], [light, pytensor.grad(light, z)]), (xi,)),
+        "self_weight": (
+            pytensor.function([a, b], [heavy, *pytensor.grad(heavy, [a, b])]),
+            (0.93 * xi, 0.07 * xi),
+        ),
+    }
+    med = _per_point(fns, steps * per_step, rounds)
     return {
-        "n": n,
-        "weightless_ns_per_point": med["weightless"],
-        "self_weight_ns_per_point": med["self_weight"],
+        "n": steps * per_step,
+        "markers_per_step": per_step,
+        "weightless_ns_per_marker": med["weightless"],
+        "self_weight_ns_per_marker": med["self_weight"],
         "ratio": med["self_weight"] / med["weightless"],
     }
 

@@ -11,3 +11,9 @@ def test_self_weight_cost_reports_a_ratio_of_its_own_two_timings():
     op = r["op"]
     assert op["ratio"] == op["self_weight_ns_per_point"] / op["weightless_ns_per_point"]
     assert op["n"] > 0
+    prof = r["profile"]  # the marker term: the model on the profile scene, and its Ops
+    assert prof["marker_rows"] > 0 and prof["weightless_logp_dlogp_us"] > 0
+    assert prof["ratio"] == prof["self_weight_logp_dlogp_us"] / prof["weightless_logp_dlogp_us"]
+    pop = prof["op"]
+    assert pop["ratio"] == pop["self_weight_ns_per_marker"] / pop["weightless_ns_per_marker"]
+    assert pop["n"] > 0 and pop["markers_per_step"] == 10
