@@ -14,11 +14,11 @@ Terms, each built only when its observables are present:
     Q L^2 / (2 pi E_s t R^3) g(xi_L / s_s) with noise ``sigma_slope`` (with
     ``self_weight = "data"``, slope(Q, w) - slope(0, w) at pressure p s_s).
 ``marker``
-    Marker deflections of the profile scene (known load; with ``self_weight =
-    "data"`` read from the sagging tube, y(x; Q, w) - y(x; 0, w) at pressure p s_s)
-    and of the obstacle scene (unknown load: one latent root variable per imposed
-    displacement, tied to the imposed tip displacement), Normal with noise
-    ``sigma_marker``.
+    Marker deflections of the profile scene (known load) and of the obstacle
+    scene (unknown load: one latent root variable per imposed displacement,
+    tied to the imposed tip displacement), Normal with noise ``sigma_marker``.
+    With ``self_weight = "data"`` both are read from the sagging tube,
+    y(x; Q, w) - y(x; 0, w) at pressure p s_s (:mod:`evertcal.calib.physics`).
 ``collapse``
     One censored observation per sweep (load, length, pressure and profile
     scenes): the critical condition lies between the last step that held and
@@ -792,10 +792,16 @@ def build_model(data: ModelData, settings: Settings, functions=None, *, refit: b
         if data.obstacle:
             d = data.obstacle
             u = pm.Normal("obstacle_u", 0.0, 1.5, dims="obstacle_step")
-            zeta_step = pm.Deterministic(
-                "obstacle_xi", np.pi * pm.math.sigmoid(u), dims="obstacle_step"
-            )
             sp = d["step_spec"]
+            if weighted:  # the load's share of what the sag leaves standing (calib/physics.py)
+                room = pt.maximum(np.pi - physics.obstacle_sag(d, scale_s[sp]), 0.0)
+                zeta_step = pm.Deterministic(
+                    "obstacle_xi", room * pm.math.sigmoid(u), dims="obstacle_step"
+                )
+            else:
+                zeta_step = pm.Deterministic(
+                    "obstacle_xi", np.pi * pm.math.sigmoid(u), dims="obstacle_step"
+                )
             load = pm.Deterministic(
                 "obstacle_load",
                 zeta_step * scale_s[sp] * d["pressure"] * d["radius"] ** 3 / d["length"],
@@ -805,10 +811,15 @@ def build_model(data: ModelData, settings: Settings, functions=None, *, refit: b
                 load * d["length"] ** 3 / (3 * np.pi * e_s[sp] * d["thickness"] * d["radius"] ** 3)
             )
             st = d["step"]
-            s, h_step = shape(zeta_step, st, d["x"] / d["length"][st])
-            mu = pref_step[st] * s
+            if weighted:  # markers and tip from the sagging tube at p s (calib/physics.py)
+                mu, tip_pred = physics.weighted_obstacle_means(
+                    d, zeta_step, e_s[sp], scale_s[sp], law
+                )
+            else:
+                s, h_step = shape(zeta_step, st, d["x"] / d["length"][st])
+                mu = pref_step[st] * s
+                tip_pred = pref_step * h_step
             observe("obstacle_marker", mu, sigma_m, d["y"], "obstacle_marker_obs", "obstacle")
-            tip_pred = pref_step * h_step
             observe(
                 "obstacle_tip", tip_pred, sigma_m, d["imposed"], "obstacle_step", "obstacle_step"
             )

@@ -69,8 +69,14 @@ scene's load is known): a marker at x0 from the tip is read from the unloaded,
 already sagging tube, as the tip deflection is,
 y(x0; Q, w) - y(x0; 0, w) = s p L^2 / (E t) P(A / s, B / s, x0 / L), with P the
 integral_r0^1 (r - r0) kappa dr of the same Op (:func:`weighted_profile_mean`).
-The obstacle term is weightless only: a dataset with w > 0 on its rows raises
-``ValueError`` under ``"data"`` rather than fitting it with the wrong physics.
+
+So does the obstacle term, whose load is latent: its markers and its imposed tip
+displacement are read from the sagging tube too (:func:`weighted_obstacle_means`).
+Its latent is the load's scaled root moment A / s = (pi - B / s) sigmoid(u), the load's
+share of what the sag leaves before collapse, rather than pi sigmoid(u) as without
+weight: every u is then a standing tube with Q >= 0 (a cap, as the tip's, would leave
+u a flat direction beyond it, which no data inform), and at w = 0 it is today's latent
+exactly. The load Q = (A / s) s p R^3 / L (``obstacle_load``) is unchanged in form.
 
 Beyond the hinge the deflection is capped as the weightless model's is: where the
 root moment reaches XI_CAP pi p R^3 / pi (of the scaled law) it is evaluated at the
@@ -91,9 +97,11 @@ __all__ = [
     "describe",
     "latent_conditions",
     "member_brackets",
+    "obstacle_sag",
     "record",
     "run_record",
     "weighted_data",
+    "weighted_obstacle_means",
     "weighted_profile_mean",
     "weighted_slope_mean",
     "weighted_tip_mean",
@@ -104,7 +112,7 @@ PHYSICS_COLUMNS = ("loads", "geometry", "error_models", "discrepancy")
 
 
 def weighted_data(data, settings):
-    """``data`` with the collapse brackets of ``settings.self_weight``; checks the terms.
+    """``data`` with the collapse brackets of ``settings.self_weight``.
 
     Under ``"off"`` the data are returned unchanged. Under ``"data"`` the collapse
     term's bracket ends ``lo``, ``hi`` become the weighted root-moment fractions
@@ -112,13 +120,6 @@ def weighted_data(data, settings):
     """
     if settings.self_weight == "off":
         return data
-    if data.obstacle and np.any(data.obstacle["weight"] > 0):
-        raise ValueError(
-            "self_weight='data' covers the tip deflections, slopes and profile markers and "
-            "the collapse brackets; the obstacle term's rows have weight_per_length > 0 "
-            f"(up to {float(data.obstacle['weight'].max())!r} N/m), which that term does not "
-            "model: leave those rows out, or use self_weight='off'"
-        )
     if not data.collapse:
         return data
     c = dict(data.collapse)
@@ -163,6 +164,27 @@ def weighted_profile_mean(x, q, length, p, r, t, w, e, scale, law):
     k = pt.switch(tot > XI_CAP, XI_CAP / tot, 1.0)
     f = weighted_profile(a * k, b * k, x / length, law)
     return scale * p * length**2 / (e * t * k) * f
+
+
+def obstacle_sag(d, scale):
+    """B / s = w L^2 / (2 p R^3) / s of the obstacle steps: the sag's share of the root moment."""
+    return d["weight"] * d["length"] ** 2 / (2.0 * d["pressure"] * d["radius"] ** 3) / scale
+
+
+def weighted_obstacle_means(d, zeta, e, scale, law):
+    """(markers, tips) of the obstacle steps from the sagging tube, at the load moments ``zeta``.
+
+    ``zeta`` = A / s per step (the model's ``obstacle_xi``, below pi - B / s); markers
+    s p L^2 / (E t) P(A / s, B / s, x / L) and tips s p L^2 / (E t) F(A / s, B / s)
+    (module docstring), with E, s per step.
+    """
+    from .weight_ops import weighted_deflection, weighted_profile
+
+    b = obstacle_sag(d, scale)
+    st = d["step"]
+    pre = scale * d["pressure"] * d["length"] ** 2 / (e * d["thickness"])
+    markers = pre[st] * weighted_profile(zeta[st], b[st], d["x"] / d["length"][st], law)
+    return markers, pre * weighted_deflection(zeta, b, law)
 
 
 def weighted_slope_mean(q, length, p, r, t, w, e, scale, law):

@@ -1,4 +1,4 @@
-"""Physics options of the model: self-weight in the tip, slope, marker and collapse terms."""
+"""Physics options of the model: self-weight in every term, errors in variables, the record."""
 
 from __future__ import annotations
 
@@ -185,6 +185,12 @@ def profile():
     return ds.isel(obs=np.flatnonzero(ds["scene"].values == "profile"))
 
 
+@pytest.fixture(scope="module")
+def markers():
+    ds = load_default()
+    return ds.isel(obs=np.flatnonzero(np.isin(ds["scene"].values, ["profile", "obstacle"])))
+
+
 def _weigh(ds):
     ds = ds.copy()
     w = np.where(ds["construction"].values.astype(str) == "everted", W, W / 2)
@@ -192,14 +198,15 @@ def _weigh(ds):
     return ds
 
 
-def test_weight_zero_is_todays_marker_term(profile):
-    data = prepare(profile)
-    assert data.profile["n"] > 0 and not np.any(data.profile["weight"])
+def test_weight_zero_is_todays_marker_terms(markers):
+    data = prepare(markers)
+    assert data.profile["n"] > 0 and data.obstacle["n"] > 0
+    assert not np.any(data.profile["weight"]) and not np.any(data.obstacle["weight"])
     off, on = build_model(data, Settings()), build_model(data, Settings(self_weight="data"))
     point = _point(off)
-    np.testing.assert_allclose(
-        on.point_logps(point)["marker"], off.point_logps(point)["marker"], rtol=EXACT_RTOL
-    )
+    lp_on, lp_off = on.point_logps(point), off.point_logps(point)
+    for term in ("marker", "obstacle_marker", "obstacle_tip"):
+        np.testing.assert_allclose(lp_on[term], lp_off[term], rtol=EXACT_RTOL)
     np.testing.assert_allclose(on.compile_logp()(point), off.compile_logp()(point), rtol=EXACT_RTOL)
     g_on, g_off = on.compile_dlogp()(point), off.compile_dlogp()(point)
     np.testing.assert_allclose(g_on, g_off, rtol=1e-10, atol=1e-10 * np.abs(g_off).max())
@@ -275,8 +282,8 @@ def test_markers_beyond_the_hinge_are_capped_as_the_tip(profile):
     np.testing.assert_allclose(mean[capped], mu[capped], rtol=1e-6)
 
 
-def test_weighted_logp_gradient_with_markers_equals_finite_differences(profile):
-    model = build_model(prepare(_weigh(profile)), Settings(self_weight="data"))
+def test_weighted_logp_gradient_with_markers_equals_finite_differences(markers):
+    model = build_model(prepare(_weigh(markers)), Settings(self_weight="data"))
     point = _point(model, seed=4)
     logp, dlogp = model.compile_logp(), model.compile_dlogp()
     names = [v.name for v in model.value_vars]
@@ -300,13 +307,51 @@ def test_weighted_logp_gradient_with_markers_equals_finite_differences(profile):
         assert fd == pytest.approx(grad @ u, rel=1e-5, abs=1e-3)
 
 
-def test_weighted_obstacle_markers_are_refused():
-    ds = load_default()
-    obst = ds.isel(obs=np.flatnonzero(ds["scene"].values == "obstacle")).copy()
-    obst["weight_per_length"] = obst["weight_per_length"] * 0 + W
-    with pytest.raises(ValueError, match="obstacle term's rows have weight_per_length > 0"):
-        build_model(prepare(obst), Settings(self_weight="data"))
-    build_model(prepare(obst), Settings())  # the weightless model still builds
+@pytest.mark.parametrize("refit", [False, True])
+def test_weighted_obstacle_terms_equal_forward_with_weight(markers, refit):
+    # the obstacle scene's latent load: its markers and imposed tip displacement from the
+    # sagging tube at p s, the forward model's weighted profile and tip deflection
+    data = prepare(_weigh(markers))
+    settings = Settings(self_weight="data")
+    model = build_model(data, settings, refit=refit)
+    point = _point(build_model(data, settings))
+    d, sp = data.obstacle, data.obstacle["step_spec"]
+    # the obstacle specimens have no bracket: raise their collapse factors above 1, so
+    # that their wrinkle scale s enters
+    w = point["specimen_collapse_w"].copy()
+    w[np.unique(sp)] = 3.5
+    point["specimen_collapse_w"] = w
+    q, f_s, log_e, sigma_m = _values(
+        model,
+        ["obstacle_load", "specimen_collapse_factor", "specimen_log_modulus", "sigma_marker"],
+        point,
+    )
+    scale = (1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH))[sp]
+    assert np.all(scale > 1.5) and np.all(d["weight"] > 0) and np.all(q > 0)
+    cond = (d["length"], d["pressure"] * scale, d["radius"], d["thickness"], np.exp(log_e[sp]))
+    root = (q * d["length"] + d["weight"] * d["length"] ** 2 / 2) / (
+        d["pressure"] * scale * d["radius"] ** 3
+    )
+    assert np.all(root < np.pi)  # the latent keeps every step standing
+    st = d["step"]
+    tip = forward.tip_deflection(q, *cond, weight_per_length=d["weight"])
+    marks = forward.deflection_profile(
+        d["x"], q[st], *(v[st] for v in cond), weight_per_length=d["weight"][st]
+    )
+    logps = model.point_logps(point, round_vals=14)
+    want_m = stats.norm.logpdf(d["y"], marks, sigma_m).sum()
+    want_t = stats.norm.logpdf(d["imposed"], tip, sigma_m).sum()
+    np.testing.assert_allclose(logps["obstacle_marker"], want_m, rtol=1e-10)
+    np.testing.assert_allclose(logps["obstacle_tip"], want_t, rtol=1e-10)
+    # read from the sagging tube, not from the root's tangent: the sag (about 2 mm) matters
+    total = forward.tip_deflection(
+        q, *cond, weight_per_length=d["weight"], relative_to_unloaded=False
+    )
+    assert abs(stats.norm.logpdf(d["imposed"], total, sigma_m).sum() - want_t) > 1.0
+    # the latent is the load's share of what the sag leaves, (pi - B / s) sigmoid(u)
+    (xi,) = _values(model, ["obstacle_xi"], point)
+    b = d["weight"] * d["length"] ** 2 / (2 * d["pressure"] * scale * d["radius"] ** 3)
+    np.testing.assert_allclose(xi, (np.pi - b) / (1 + np.exp(-point["obstacle_u"])), rtol=1e-13)
 
 
 @pytest.mark.parametrize(
