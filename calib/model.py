@@ -17,6 +17,8 @@ Terms, each built only when its observables are present:
     Marker deflections of the profile scene (known load) and of the obstacle
     scene (unknown load: one latent root variable per imposed displacement,
     tied to the imposed tip displacement), Normal with noise ``sigma_marker``.
+    With ``self_weight = "data"`` both are read from the sagging tube,
+    y(x; Q, w) - y(x; 0, w) at pressure p s_s (:mod:`evertcal.calib.physics`).
 ``collapse``
     One censored observation per sweep (load, length, pressure and profile
     scenes): the critical condition lies between the last step that held and
@@ -759,7 +761,16 @@ def build_model(data: ModelData, settings: Settings, functions=None, *, refit: b
             hx, gx = deflection_factor(zx, law), slope_factor(zx, law)
             return hl[step] - r**3 * hx - 1.5 * r * (gl[step] - r * r * gx), hl
 
-        if data.profile:
+        if data.profile and weighted:  # y(x; Q, w) - y(x; 0, w) at p s (calib/physics.py)
+            d = data.profile
+            sp = d["spec"]
+            cond = (d[k] for k in ("load", "length", "pressure", "radius", "thickness"))
+            mu = physics.weighted_profile_mean(
+                d["x"], *cond, d["weight"], e_s[sp], scale_s[sp], law
+            )
+            mu = discrepancy(mu, d["load"], d["length"], d["pressure"], d["radius"], sp)
+            observe("marker", mu, sigma_m, d["y"], "marker_obs", "profile")
+        elif data.profile:
             d = data.profile
             h = d["head"]  # the first marker row of each step
             zeta = pt.minimum(
@@ -781,10 +792,16 @@ def build_model(data: ModelData, settings: Settings, functions=None, *, refit: b
         if data.obstacle:
             d = data.obstacle
             u = pm.Normal("obstacle_u", 0.0, 1.5, dims="obstacle_step")
-            zeta_step = pm.Deterministic(
-                "obstacle_xi", np.pi * pm.math.sigmoid(u), dims="obstacle_step"
-            )
             sp = d["step_spec"]
+            if weighted:  # the load's share of what the sag leaves standing (calib/physics.py)
+                room = pt.maximum(np.pi - physics.obstacle_sag(d, scale_s[sp]), 0.0)
+                zeta_step = pm.Deterministic(
+                    "obstacle_xi", room * pm.math.sigmoid(u), dims="obstacle_step"
+                )
+            else:
+                zeta_step = pm.Deterministic(
+                    "obstacle_xi", np.pi * pm.math.sigmoid(u), dims="obstacle_step"
+                )
             load = pm.Deterministic(
                 "obstacle_load",
                 zeta_step * scale_s[sp] * d["pressure"] * d["radius"] ** 3 / d["length"],
@@ -794,10 +811,15 @@ def build_model(data: ModelData, settings: Settings, functions=None, *, refit: b
                 load * d["length"] ** 3 / (3 * np.pi * e_s[sp] * d["thickness"] * d["radius"] ** 3)
             )
             st = d["step"]
-            s, h_step = shape(zeta_step, st, d["x"] / d["length"][st])
-            mu = pref_step[st] * s
+            if weighted:  # markers and tip from the sagging tube at p s (calib/physics.py)
+                mu, tip_pred = physics.weighted_obstacle_means(
+                    d, zeta_step, e_s[sp], scale_s[sp], law
+                )
+            else:
+                s, h_step = shape(zeta_step, st, d["x"] / d["length"][st])
+                mu = pref_step[st] * s
+                tip_pred = pref_step * h_step
             observe("obstacle_marker", mu, sigma_m, d["y"], "obstacle_marker_obs", "obstacle")
-            tip_pred = pref_step * h_step
             observe(
                 "obstacle_tip", tip_pred, sigma_m, d["imposed"], "obstacle_step", "obstacle_step"
             )

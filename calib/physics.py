@@ -64,14 +64,26 @@ reads ``Settings.discrepancy`` when that option exists.
 
 The tip-slope term takes the weight as the tip deflection does: slope(Q, w) -
 slope(0, w) = p s L / (E t) G(A / s, B / s), the slope integral of the same Op
-(:func:`weighted_slope_mean`). The profile-marker and obstacle terms are
-weightless only: a dataset with w > 0 on their rows raises ``ValueError`` under
-``"data"`` rather than fitting them with the wrong physics.
+(:func:`weighted_slope_mean`). So does the profile-marker term (the profile
+scene's load is known): a marker at x0 from the tip is read from the unloaded,
+already sagging tube, as the tip deflection is,
+y(x0; Q, w) - y(x0; 0, w) = s p L^2 / (E t) P(A / s, B / s, x0 / L), with P the
+integral_r0^1 (r - r0) kappa dr of the same Op (:func:`weighted_profile_mean`).
+
+So does the obstacle term, whose load is latent: its markers and its imposed tip
+displacement are read from the sagging tube too (:func:`weighted_obstacle_means`).
+Its latent is the load's scaled root moment A / s = (pi - B / s) sigmoid(u), the load's
+share of what the sag leaves before collapse, rather than pi sigmoid(u) as without
+weight: every u is then a standing tube with Q >= 0 (a cap, as the tip's, would leave
+u a flat direction beyond it, which no data inform), and at w = 0 it is today's latent
+exactly. The load Q = (A / s) s p R^3 / L (``obstacle_load``) is unchanged in form.
 
 Beyond the hinge the deflection is capped as the weightless model's is: where the
 root moment reaches XI_CAP pi p R^3 / pi (of the scaled law) it is evaluated at the
 pressure that brings the root back to the cap, y = s p L^2 / (E t k) F(k A / s, k B / s)
 with k = XI_CAP / ((A + B) / s); at w = 0 this is today's pref h(XI_CAP) exactly.
+The slope and the markers are capped the same way (at the same k for every marker of
+a step), so that at w = 0 a marker is today's pref times the profile shape at XI_CAP.
 """
 
 from __future__ import annotations
@@ -85,9 +97,13 @@ __all__ = [
     "describe",
     "latent_conditions",
     "member_brackets",
+    "obstacle_sag",
     "record",
     "run_record",
     "weighted_data",
+    "weighted_obstacle_means",
+    "weighted_profile_mean",
+    "weighted_slope_mean",
     "weighted_tip_mean",
 ]
 
@@ -96,7 +112,7 @@ PHYSICS_COLUMNS = ("loads", "geometry", "error_models", "discrepancy")
 
 
 def weighted_data(data, settings):
-    """``data`` with the collapse brackets of ``settings.self_weight``; checks the terms.
+    """``data`` with the collapse brackets of ``settings.self_weight``.
 
     Under ``"off"`` the data are returned unchanged. Under ``"data"`` the collapse
     term's bracket ends ``lo``, ``hi`` become the weighted root-moment fractions
@@ -104,20 +120,6 @@ def weighted_data(data, settings):
     """
     if settings.self_weight == "off":
         return data
-    for name, term in (("profile", data.profile),):
-        if term and np.any(term["weight"] > 0):
-            raise ValueError(
-                f"self_weight='data' covers the tip deflections and slopes and the collapse "
-                f"brackets; the {name} term's rows have weight_per_length > 0 "
-                f"(up to {float(term['weight'].max())!r} N/m), which that term does not "
-                "model: leave those rows out, or use self_weight='off'"
-            )
-    if data.obstacle and np.any(data.obstacle["weight"] > 0):
-        raise ValueError(
-            "self_weight='data' covers the tip deflections and slopes and the collapse "
-            "brackets; the obstacle term's rows have weight_per_length > 0, which that "
-            "term does not model: leave those rows out, or use self_weight='off'"
-        )
     if not data.collapse:
         return data
     c = dict(data.collapse)
@@ -139,6 +141,50 @@ def weighted_tip_mean(q, length, p, r, t, w, e, scale, law):
     k = pt.switch(tot > XI_CAP, XI_CAP / tot, 1.0)
     f = weighted_deflection(a * k, b * k, law)
     return scale * p * length**2 / (e * t * k) * f, tot * k
+
+
+def weighted_profile_mean(x, q, length, p, r, t, w, e, scale, law):
+    """y(x; Q, w) - y(x; 0, w) at pressure p s of markers at x from the tip, capped as the tip's.
+
+    y = s p L^2 / (E t k) P(k A / s, k B / s, x / L)
+    (:func:`evertcal.calib.weight_ops.weighted_profile`), k = 1 below the cap and
+    XI_CAP / ((A + B) / s) beyond it, as :func:`weighted_tip_mean`: at w = 0 this is the
+    weightless model's Q L^3 / (3 pi E t R^3) (h_L - r^3 h_x - 3/2 r (g_L - r^2 g_x)) at
+    xi_L = min(A / s, XI_CAP), r = x / L.
+    """
+    import pytensor.tensor as pt
+
+    from .model import XI_CAP
+    from .weight_ops import weighted_profile
+
+    pr3 = p * r**3
+    a = q * length / pr3 / scale
+    b = w * length**2 / (2.0 * pr3) / scale
+    tot = a + b
+    k = pt.switch(tot > XI_CAP, XI_CAP / tot, 1.0)
+    f = weighted_profile(a * k, b * k, x / length, law)
+    return scale * p * length**2 / (e * t * k) * f
+
+
+def obstacle_sag(d, scale):
+    """B / s = w L^2 / (2 p R^3) / s of the obstacle steps: the sag's share of the root moment."""
+    return d["weight"] * d["length"] ** 2 / (2.0 * d["pressure"] * d["radius"] ** 3) / scale
+
+
+def weighted_obstacle_means(d, zeta, e, scale, law):
+    """(markers, tips) of the obstacle steps from the sagging tube, at the load moments ``zeta``.
+
+    ``zeta`` = A / s per step (the model's ``obstacle_xi``, below pi - B / s); markers
+    s p L^2 / (E t) P(A / s, B / s, x / L) and tips s p L^2 / (E t) F(A / s, B / s)
+    (module docstring), with E, s per step.
+    """
+    from .weight_ops import weighted_deflection, weighted_profile
+
+    b = obstacle_sag(d, scale)
+    st = d["step"]
+    pre = scale * d["pressure"] * d["length"] ** 2 / (e * d["thickness"])
+    markers = pre[st] * weighted_profile(zeta[st], b[st], d["x"] / d["length"][st], law)
+    return markers, pre * weighted_deflection(zeta, b, law)
 
 
 def weighted_slope_mean(q, length, p, r, t, w, e, scale, law):

@@ -42,6 +42,10 @@ Where w = 0 (B = 0) F and dF/dA are the weightless model's, A h(A) / (3 pi) and
 (3 pi c(A) - 2 h(A)) / (3 pi), read from the same tables as :mod:`.ops`: a run
 with self-weight on and w = 0 reproduces the weightless likelihood to rounding.
 
+A marker's deflection along the tube (``quantity="profile"``, a third input r0 =
+x0 / L) is the same construction over the marker's span; its kernel and equations are
+in :mod:`evertcal.calib.weight_profile`.
+
 Edges: A + B >= pi (the root moment at or beyond collapse) gives +inf for all three
 outputs; NaN in gives NaN out; A = 0 gives F = 0 exactly (no load, no deflection).
 A and B must be >= 0 (the forward model rejects a load against gravity); a negative
@@ -67,10 +71,16 @@ from ..forward import universal as _universal
 from ..forward import weight as _weight
 from ..forward._validate import LAWS, check_law
 
-__all__ = ["QUANTITIES", "WeightedTipOp", "weighted_deflection", "weighted_slope"]
+__all__ = [
+    "QUANTITIES",
+    "WeightedTipOp",
+    "weighted_deflection",
+    "weighted_profile",
+    "weighted_slope",
+]
 
-QUANTITIES = ("tip", "slope")
-"""What the Op gives: the tip deflection's F (default) or the tip slope's G."""
+QUANTITIES = ("tip", "slope", "profile")
+"""What the Op gives: the tip deflection's F (default), the tip slope's G or a marker's P."""
 
 _PI = _universal.PI_HI
 _LO = _universal.PI_LO
@@ -267,7 +277,13 @@ def _loop(n, a, b, coef_h, coef_g, coef_pc, mode_hg, mode_pc, pc_u, pc_v, ux, uw
 def _cache_version() -> int:
     """Salt of PyTensor's numba cache key: this file, the kernels and the tables."""
     h = hashlib.sha256(np.ascontiguousarray(_universal.HORNER).tobytes())
-    for path in (Path(_nk.__file__), Path(_weight.__file__), Path(__file__)):
+    here = Path(__file__)
+    for path in (
+        Path(_nk.__file__),
+        Path(_weight.__file__),
+        here,
+        here.with_name("weight_profile.py"),
+    ):
         h.update(path.read_bytes())
     return int.from_bytes(h.digest()[:7], "big")
 
@@ -279,8 +295,10 @@ class WeightedTipOp(Op):
     """(F, dF/dA, dF/dB) of the weighted relative tip deflection, elementwise.
 
     Inputs A and B: float64 tensors of one shape (see :func:`weighted_deflection`,
-    which broadcasts them). Only F is differentiable; its gradient uses the other
-    two outputs, which have none of their own.
+    which broadcasts them); with ``quantity="profile"`` a third, r0 = x0 / L, the
+    markers' positions from the tip (:func:`weighted_profile`). Only F is
+    differentiable, and only in A and B; its gradient uses the other two outputs,
+    which have none of their own.
 
     Examples
     --------
@@ -297,17 +315,23 @@ class WeightedTipOp(Op):
         if quantity not in QUANTITIES:
             raise ValueError(f"quantity must be one of {QUANTITIES}, got {quantity!r}")
         self.quantity = quantity
-        self.n = QUANTITIES.index(quantity) ^ 1  # tip: n = 1, slope: n = 0
+        self.n = {"tip": 1, "slope": 0, "profile": -1}[quantity]
+        self.n_inputs = 3 if quantity == "profile" else 2
 
-    def make_node(self, a, b):
-        """Two float64 inputs of one type, three outputs of that type."""
-        a = pt.cast(pt.as_tensor_variable(a), "float64")
-        b = pt.cast(pt.as_tensor_variable(b), "float64")
-        if a.type.ndim != b.type.ndim:
+    def make_node(self, *inputs):
+        """Two (three for a profile) float64 inputs of one type, three outputs of that type."""
+        if len(inputs) != self.n_inputs:
             raise ValueError(
-                f"A and B must have the same ndim, got {a.type.ndim} and {b.type.ndim}"
+                f"quantity {self.quantity!r} takes {self.n_inputs} inputs "
+                f"({'A, B, r0' if self.n_inputs == 3 else 'A, B'}), got {len(inputs)}"
             )
-        return Apply(self, [a, b], [a.type(), a.type(), a.type()])
+        ins = [pt.cast(pt.as_tensor_variable(v), "float64") for v in inputs]
+        if len({v.type.ndim for v in ins}) != 1:
+            raise ValueError(
+                f"A, B (and r0) must have the same ndim, got {[v.type.ndim for v in ins]}"
+            )
+        a = ins[0]
+        return Apply(self, ins, [a.type(), a.type(), a.type()])
 
     def infer_shape(self, node, input_shapes):
         """Elementwise: every output has the first input's shape."""
@@ -315,10 +339,17 @@ class WeightedTipOp(Op):
 
     def perform(self, node, inputs, output_storage):
         """Evaluate with the compiled scalar kernel (C/"cvm" and "py" linkers)."""
-        a, b = (np.asarray(v, dtype=np.float64) for v in inputs)
-        if a.shape != b.shape:
-            raise ValueError(f"A and B must have one shape, got {a.shape} and {b.shape}")
-        outs = _loop(self.n, a.reshape(-1), b.reshape(-1), *_tables(self.law))
+        arrs = [np.asarray(v, dtype=np.float64) for v in inputs]
+        a = arrs[0]
+        if any(v.shape != a.shape for v in arrs):
+            raise ValueError(f"A, B (and r0) must have one shape, got {[v.shape for v in arrs]}")
+        flat = [v.reshape(-1) for v in arrs]
+        if self.quantity == "profile":
+            from .weight_profile import _profile_loop
+
+            outs = _profile_loop(*flat, *_tables(self.law))
+        else:
+            outs = _loop(self.n, *flat, *_tables(self.law))
         for k in range(3):
             output_storage[k][0] = outs[k].reshape(a.shape)
 
@@ -329,15 +360,18 @@ class WeightedTipOp(Op):
             if not isinstance(g.type, DisconnectedType):
                 return [
                     grad_not_implemented(self, i, inputs[i], "no second derivatives")
-                    for i in range(2)
+                    for i in range(len(inputs))
                 ]
         if isinstance(g_f.type, DisconnectedType):
-            return [disconnected_type(), disconnected_type()]
-        return [g_f * outputs[1], g_f * outputs[2]]
+            return [disconnected_type() for _ in inputs]
+        out = [g_f * outputs[1], g_f * outputs[2]]
+        if len(inputs) == 3:  # the marker's position is data
+            out.append(grad_not_implemented(self, 2, inputs[2], "r0 (a marker position) is data"))
+        return out
 
     def connection_pattern(self, node):
-        """Every output depends on both inputs."""
-        return [[True, True, True], [True, True, True]]
+        """Every output depends on every input."""
+        return [[True, True, True] for _ in node.inputs]
 
     def __str__(self):
         return f"{type(self).__name__}{{{self.law}, {self.quantity}}}"
@@ -349,6 +383,21 @@ def _numba_funcify_weighted(op, node=None, **kwargs):
     ch, cg, cpc, mhg, mpc, pu, pv, ux, uw, vx, vw, pcu = tables
     n = op.n
 
+    if op.quantity == "profile":
+        from .weight_profile import _profile_loop
+
+        @numba.njit(fastmath={"contract", "nsz"}, no_cpython_wrapper=True, no_cfunc_wrapper=True)
+        def weighted_profile_op(a, b, c):
+            fa = np.ascontiguousarray(a).reshape(-1)
+            fb = np.ascontiguousarray(b).reshape(-1)
+            fc = np.ascontiguousarray(c).reshape(-1)
+            f, da, db = _profile_loop(
+                fa, fb, fc, ch, cg, cpc, mhg, mpc, pu, pv, ux, uw, vx, vw, pcu
+            )
+            return f.reshape(a.shape), da.reshape(a.shape), db.reshape(a.shape)
+
+        return weighted_profile_op, _CACHE_VERSION
+
     @numba.njit(fastmath={"contract", "nsz"}, no_cpython_wrapper=True, no_cfunc_wrapper=True)
     def weighted_tip_op(a, b):
         fa = np.ascontiguousarray(a).reshape(-1)
@@ -357,6 +406,16 @@ def _numba_funcify_weighted(op, node=None, **kwargs):
         return f.reshape(a.shape), da.reshape(a.shape), db.reshape(a.shape)
 
     return weighted_tip_op, _CACHE_VERSION
+
+
+def weighted_profile(a, b, r0, law: str = "comer"):
+    """P(A, B, r0) of the module docstring as a PyTensor tensor (broadcast), differentiable once.
+
+    A marker at x0 = r0 L from the tip is then y(x0; Q, w) - y(x0; 0, w) = p L^2 / (E t) P;
+    the gradient is in A and B (r0 is data).
+    """
+    a, b, c = pt.broadcast_arrays(*(pt.as_tensor_variable(v) for v in (a, b, r0)))
+    return WeightedTipOp(law, "profile")(a, b, c)[0]
 
 
 def weighted_slope(a, b, law: str = "comer"):
