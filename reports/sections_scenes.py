@@ -189,11 +189,13 @@ def profile_section(tree, ds, out: Path, figs: Figures, run_name: str) -> str:
 def obstacle_section(tree, ds, out: Path, figs: Figures, run_name: str) -> str:
     """The obstacle scene: marker deflections of tubes held at a tip displacement."""
     from .. import forward
+    from ..calib.fit import run_settings
     from ..calib.model import prepare
 
     data = prepare(ds)
     ob = data.obstacle
     post = tree["posterior"]
+    weighted = "settings" in tree.attrs and run_settings(tree).self_weight == "data"
     mat, con = strs(ds, "material"), strs(ds, "construction")
     spec_all = strs(ds, "specimen")
     idx = draw_index(post.sizes["chain"] * post.sizes["draw"], MAX_DRAWS, 0)
@@ -223,8 +225,9 @@ def obstacle_section(tree, ds, out: Path, figs: Figures, run_name: str) -> str:
             L, p = ob["length"][j], ob["pressure"][j]
             R, t = ob["radius"][j], ob["thickness"][j]
             x = np.linspace(0.0, L, 60)
+            w = float(ob["weight"][j]) if weighted else 0.0  # the run's own physics
             yd = forward.deflection_profile(
-                x[None, :], Q[:, None], L, p * s[:, None], R, t, E[:, None]
+                x[None, :], Q[:, None], L, p * s[:, None], R, t, E[:, None], weight_per_length=w
             )
             sel = ob["step"] == j
             panel = panels.setdefault((m, c), {"title": f"{m}, {c}", "curves": [], "straight": []})
