@@ -71,9 +71,8 @@ KEY_PARAMETERS = (
     "sigma",
     "sigma_marker",
     "sigma_slope",
-    "discrepancy_amplitude",
-    "discrepancy_lengthscale",
 )
+# the discrepancy's basis weights are nuisance coefficients: the report shows delta itself
 UNITS = {
     "modulus": "Pa",
     "displacement_threshold": "m",
