@@ -142,8 +142,13 @@ dS/dlambda = S / lambda (no endpoint terms: sec - 1 and tan vanish at the root),
 and y / L = I_1 / A with lambda = beta / A give d(y/L)/dA and d(y/L)/dbeta by the
 implicit function theorem, from the same quadrature nodes.
 
-Self-weight is not modelled here (``weight_per_length`` of :mod:`.deflection`): with
-a distributed load dM/ds = (Q + w s) cos theta and the first integral (1) is lost.
+Self-weight (``weight_per_length`` w > 0) is solved by :mod:`.elastica_weight`: with a
+distributed load dM/ds = (Q + w s) cos theta and the first integral (1) is lost, so the
+equations are integrated in the moment ratio from the root and the root moment found by
+false position. ``elastica_tip`` and ``elastica_profile`` take ``weight_per_length``
+(default 0: exactly the solver above) and ``relative_to_unloaded`` (default True: the
+deflection under the tip load is measured from the unloaded, already sagging tube,
+y(Q, w) - y(0, w), as in :mod:`.deflection`).
 """
 
 from __future__ import annotations
@@ -154,7 +159,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import universal as _universal_module
-from ._validate import check_law, finite, positive
+from ._validate import check_law, finite, nonnegative, positive
 from .universal import (
     HORNER,
     NPIECES,
@@ -604,7 +609,18 @@ def _inputs(load, length, pressure, radius, thickness, modulus):
     )
 
 
-def elastica_tip(load, length, pressure, radius, thickness, modulus, *, law="comer") -> Elastica:
+def elastica_tip(
+    load,
+    length,
+    pressure,
+    radius,
+    thickness,
+    modulus,
+    *,
+    law="comer",
+    weight_per_length=0.0,
+    relative_to_unloaded=True,
+) -> Elastica:
     """Tip deflection, shortening and tip angle of the inflated cantilever at large rotation.
 
     Parameters
@@ -618,6 +634,15 @@ def elastica_tip(load, length, pressure, radius, thickness, modulus, *, law="com
         E in Pa, each > 0 and finite. All six inputs broadcast.
     law : {"comer", "seed-eq8"}
         The curvature law, as in :func:`.deflection.tip_deflection`.
+    weight_per_length : array_like of float
+        Self-weight w in N/m (w >= 0, finite; default 0, the weightless tube, exactly
+        today's solver). With w > 0 the load must be >= 0 there, and the elastica with
+        self-weight of :mod:`.elastica_weight` is solved. Broadcasts with the rest.
+    relative_to_unloaded : bool
+        With w > 0: True (default) returns the tip deflection, horizontal shortening,
+        tip angle and tip slope as changes from the unloaded, already sagging tube
+        (y(Q, w) - y(0, w), as :func:`.deflection.tip_deflection`); False the totals.
+        ``root_moment_ratio`` is always the total. No effect for w = 0.
 
     Returns
     -------
@@ -646,7 +671,14 @@ def elastica_tip(load, length, pressure, radius, thickness, modulus, *, law="com
     0.02039
     """
     check_law(law)
+    w = nonnegative("weight_per_length", weight_per_length, "N/m")
+    if np.any(w):
+        return _weighted_tip(
+            load, w, length, pressure, radius, thickness, modulus, law, bool(relative_to_unloaded)
+        )
     Q, L, p, R, t, E = _inputs(load, length, pressure, radius, thickness, modulus)
+    if w.ndim and np.broadcast_shapes(Q.shape, w.shape) != Q.shape:
+        Q, L, p, R, t, E, _ = np.broadcast_arrays(Q, L, p, R, t, E, w)
     shape = Q.shape
     lr = L / R
     with np.errstate(over="ignore", under="ignore"):
@@ -681,8 +713,44 @@ def elastica_tip(load, length, pressure, radius, thickness, modulus, *, law="com
     )
 
 
+def _check_position(s, L):
+    if np.any((s < 0) | (s > L)):
+        i = np.flatnonzero((s < 0) | (s > L))[0]
+        raise ValueError(
+            f"position must lie in [0, length] m, got {float(s.flat[i])!r} "
+            f"for length {float(L.flat[i])!r} m"
+        )
+
+
+def _weighted_tip(load, w, length, pressure, radius, thickness, modulus, law, relative):
+    """Some w > 0: :mod:`.elastica_weight`, and today's solver where w = 0 (any load sign)."""
+    from . import elastica_weight
+    from .weight import inputs
+
+    Q, w, L, p, R, t, E = np.broadcast_arrays(
+        *inputs(load, w, length, pressure, radius, thickness, modulus)
+    )
+    out = elastica_weight.weighted_tip(np.abs(Q), w, L, p, R, t, E, law, relative)
+    zero = w == 0
+    if zero.any():
+        today = elastica_tip(Q[zero], L[zero], p[zero], R[zero], t[zero], E[zero], law=law)
+        for field, value in zip(out, today, strict=True):
+            field[zero] = value
+    return out
+
+
 def elastica_profile(
-    position, load, length, pressure, radius, thickness, modulus, *, law="comer"
+    position,
+    load,
+    length,
+    pressure,
+    radius,
+    thickness,
+    modulus,
+    *,
+    law="comer",
+    weight_per_length=0.0,
+    relative_to_unloaded=True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The deformed shape at arc length ``position`` from the tip: (X from the root, y).
 
@@ -693,6 +761,10 @@ def elastica_profile(
         marker painted on the tube sits). Broadcasts with the rest.
     load, length, pressure, radius, thickness, modulus, law
         As in :func:`elastica_tip`.
+    weight_per_length, relative_to_unloaded
+        As in :func:`elastica_tip`; with w > 0 and ``relative_to_unloaded`` the
+        deflection is y(s; Q, w) - y(s; 0, w) at the same material point, and the
+        horizontal distance is the loaded tube's.
 
     Returns
     -------
@@ -710,14 +782,27 @@ def elastica_profile(
     """
     check_law(law)
     s = finite("position", position, "m")
-    Q, L, p, R, t, E = _inputs(load, length, pressure, radius, thickness, modulus)
-    s, Q, L, p, R, t, E = np.broadcast_arrays(s, Q, L, p, R, t, E)
-    if np.any((s < 0) | (s > L)):
-        i = np.flatnonzero((s < 0) | (s > L))[0]
-        raise ValueError(
-            f"position must lie in [0, length] m, got {float(s.flat[i])!r} "
-            f"for length {float(L.flat[i])!r} m"
+    w = nonnegative("weight_per_length", weight_per_length, "N/m")
+    if np.any(w):
+        from . import elastica_weight
+        from .weight import inputs
+
+        Q, w, L, p, R, t, E = inputs(load, w, length, pressure, radius, thickness, modulus)
+        s, Q, w, L, p, R, t, E = np.broadcast_arrays(s, Q, w, L, p, R, t, E)
+        _check_position(s, L)
+        x, y = elastica_weight.weighted_profile(
+            s, np.abs(Q), w, L, p, R, t, E, law, bool(relative_to_unloaded)
         )
+        zero = w == 0
+        if zero.any():
+            xz, yz = elastica_profile(
+                s[zero], Q[zero], L[zero], p[zero], R[zero], t[zero], E[zero], law=law
+            )
+            x[zero], y[zero] = xz, yz
+        return x, y
+    Q, L, p, R, t, E = _inputs(load, length, pressure, radius, thickness, modulus)
+    s, Q, L, p, R, t, E, _ = np.broadcast_arrays(s, Q, L, p, R, t, E, w)
+    _check_position(s, L)
     tip = elastica_tip(Q, L, p, R, t, E, law=law)
     cg, cp, gmode, pmode = _coefs(law)
     x_out = np.empty(s.shape)
