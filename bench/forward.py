@@ -10,7 +10,10 @@ in the same process (machine drift cancels):
   w = 0 fast path over 1e6 wrinkled configurations (issue 11: at most 5x);
 * the large-rotation solver (``elastica_tip``, a compiled Newton solve of its length equation)
   against the small-rotation fast path over the same wrinkled configurations,
-  per evaluation, with the solver's own residual and iteration count.
+  per evaluation, with the solver's own residual and iteration count;
+* the elastica with self-weight (``elastica_tip(..., weight_per_length=w)``, collocation
+  and false position on the root moment) against the weightless elastica over
+  configurations with the same root moments.
 
 Errors are relative to a 60-digit mpmath reference at a fixed sample of xi_L
 (``bench/data/forward_reference.json``, made by ``tools/make_reference.py``).
@@ -30,7 +33,15 @@ from .. import forward
 from ..forward import solvers, universal
 from ..reports.seed_maxima import seed_conditions, seed_maxima
 
-__all__ = ["SEED", "TARGETS", "elastica_ratios", "run", "stability_checks", "weight_ratios"]
+__all__ = [
+    "SEED",
+    "TARGETS",
+    "elastica_ratios",
+    "elastica_weight_ratios",
+    "run",
+    "stability_checks",
+    "weight_ratios",
+]
 
 # The seed's conditions, from evertcal.datasets (the seed table), in SI units.
 SEED = seed_conditions()
@@ -279,6 +290,57 @@ def elastica_ratios(quick: bool = False, repeat: int = 5, n: int | None = None) 
     }
 
 
+def elastica_weight_ratios(quick: bool = False, repeat: int = 5, n: int | None = None) -> dict:
+    """The elastica with self-weight against the weightless elastica, in one run.
+
+    ``n`` wrinkled configurations (default 2 10^4, or 2 10^3 with ``quick``) from
+    :func:`_weight_configs`: the weightless case carries the whole root moment on its tip
+    load, the weighted one shares it with the weight (0-60 %), so both are wrinkled alike.
+    Timed best of ``repeat``, interleaved: the weighted call as measured data use it
+    (``relative_to_unloaded``, two solves: loaded and unloaded) and the total (one solve).
+    ``mean_evaluations`` counts the integrations of the false-position solve per element.
+    """
+    from ..forward import elastica as el
+    from ..forward import elastica_weight as ew
+
+    n = n or (2000 if quick else 20000)
+    Q0, Q, w, L, p, R, t, E = _weight_configs(n, seed=13)
+    s = slice(10)
+    forward.elastica_tip(Q0[s], L[s], p[s], R[s], t[s], E[s])  # compile, if any
+    forward.elastica_tip(Q[s], L[s], p[s], R[s], t[s], E[s], weight_per_length=w[s])
+    calls = {
+        "weightless": lambda: forward.elastica_tip(Q0, L, p, R, t, E),
+        "weighted": lambda: forward.elastica_tip(Q, L, p, R, t, E, weight_per_length=w),
+        "weighted_total": lambda: forward.elastica_tip(
+            Q, L, p, R, t, E, weight_per_length=w, relative_to_unloaded=False
+        ),
+    }
+    best = dict.fromkeys(calls, math.inf)
+    load_start = os.getloadavg()
+    for _ in range(repeat):
+        for name, call in calls.items():
+            t0 = time.perf_counter()
+            call()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    _, cp, gmode, pmode = el._coefs("comer")
+    A, B = Q * L / (p * R**3), 0.5 * w * L**2 / (p * R**3)
+    rows = ew.solve_weighted(A, B, p * L / (E * t), cp, pmode, gmode)
+    return {
+        "n": n,
+        "repeat": repeat,
+        "numba": universal._numba is not None,
+        **{f"{k}_seconds": v for k, v in best.items()},
+        "weighted_seconds_per_eval": best["weighted_total"] / n,
+        "weighted_vs_weightless_ratio": best["weighted"] / best["weightless"],
+        "weighted_total_vs_weightless_ratio": best["weighted_total"] / best["weightless"],
+        "mean_evaluations": float(rows[:, 4].mean()),
+        "max_evaluations": int(rows[:, 4].max()),
+        "cpus": os.cpu_count(),
+        "loadavg_start": round(load_start[0], 2),
+        "loadavg_end": round(os.getloadavg()[0], 2),
+    }
+
+
 def stability_checks() -> list[dict]:
     """Stiff and extreme cases; each row says what was checked and whether it held."""
     s = SEED
@@ -336,12 +398,15 @@ def run(quick: bool = False, progress=print) -> dict:
     weight = weight_ratios(quick)
     progress("forward benchmark: the elastica against the small-rotation path ...")
     large = elastica_ratios(quick)
+    progress("forward benchmark: the elastica with self-weight against the weightless one ...")
+    large_weight = elastica_weight_ratios(quick)
     progress("forward benchmark: seed maxima and stability checks ...")
     return {
         "accuracy": acc,
         "ratios": rat,
         "weight": weight,
         "elastica": large,
+        "elastica_weight": large_weight,
         "targets": TARGETS,
         "error_curve": error_curve(),
         "seed_maxima": seed_maxima(),

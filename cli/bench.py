@@ -218,6 +218,25 @@ def _print_elastica_bench(e: dict) -> None:
     )
 
 
+def _print_elastica_weight_bench(e: dict) -> None:
+    """The elastica with self-weight: ratios against the weightless elastica, same run."""
+    print(
+        f"\nelastica with self-weight, {e['n']:.0e} wrinkled configurations, against the "
+        f"weightless elastica ({e['weightless_seconds'] * 1e3:.1f} ms, "
+        f"{'numba' if e['numba'] else 'numpy'}; load average {e['loadavg_start']:.2f} to "
+        f"{e['loadavg_end']:.2f} on {e['cpus']} CPUs):"
+    )
+    print(
+        f"{'weighted elastica':24} {e['weighted_vs_weightless_ratio']:10.3g}  "
+        f"(relative to the unloaded sag, two solves; {e['weighted_seconds'] * 1e3:.1f} ms)"
+    )
+    print(
+        f"{'... total, not relative':24} {e['weighted_total_vs_weightless_ratio']:10.3g}  "
+        f"({e['weighted_seconds_per_eval'] * 1e6:.1f} us per evaluation; "
+        f"{e['mean_evaluations']:.1f} integrations on average, at most {e['max_evaluations']})"
+    )
+
+
 def _print_forward_bench(results: dict) -> None:
     print(f"{'method':7} {'law':9} {'max rel err':>12} {'median':>10} {'s/eval':>10} {'fail':>5}")
     for r in results["accuracy"]:
@@ -244,6 +263,8 @@ def _print_forward_bench(results: dict) -> None:
         _print_weight_bench(results["weight"], t)
     if "elastica" in results:
         _print_elastica_bench(results["elastica"])
+    if "elastica_weight" in results:
+        _print_elastica_weight_bench(results["elastica_weight"])
     print()
     for s in results["seed_maxima"]:
         print(

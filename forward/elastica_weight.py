@@ -149,8 +149,8 @@ SUBSTEPS = 1
 """Collocation steps per piece to begin with."""
 MAX_FIXED = 60
 MAX_ROOT = 200
-MAX_GRADE = 45
-"""Pieces of the geometric grading towards the tip at most (mu down to 2^-45 of its top)."""
+MAX_GRADE = 40
+"""Pieces of the geometric grading towards the tip at most (mu down to 2^-40 of its top)."""
 _V_SPLIT = math.sqrt((PI_HI - XI_SPLIT) + PI_LO)  # v = u = sqrt(pi/4) at 3 pi / 4
 
 
@@ -185,36 +185,40 @@ def _step(za, zb, kind, y, A, B, beta, cp, pmode, work):
             d = -2.0 * z
         g1[j] = d
         g2[j] = -beta * m * pc / math.pi * d
-    s0, S0 = y[0], y[1]
-    v0 = A + 2.0 * B * s0
+    # the state is (W, S) = (V^2, sin theta): dW/dm = 4 B / cos theta is regular where the
+    # shear V vanishes (Q = 0 at the tip); sigma, D and X_r are quadratures of it
+    W0, S0 = y[4], y[1]
+    wscale = (A + 2.0 * B) ** 2
     one = (1.0 - S0) * (1.0 + S0)
-    if v0 <= 0.0 or one <= 0.0:
+    if W0 <= 0.0 or one <= 0.0:
         return 0
     c0 = math.sqrt(one)
+    v0 = math.sqrt(W0)
     for j in range(NS):
-        fs[j] = g1[j] / (v0 * c0)
+        fs[j] = 4.0 * B * g1[j] / c0  # dW/dzeta
         fS[j] = g2[j] / v0
     ok = False
     prev = math.inf
     for it in range(MAX_FIXED):
         change = 0.0
         for i in range(NS):
-            si, Si = s0, S0
+            wi, Si = W0, S0
             for j in range(NS):
-                si += h * COL_A[i, j] * fs[j]
+                wi += h * COL_A[i, j] * fs[j]
                 Si += h * COL_A[i, j] * fS[j]
-            v = A + 2.0 * B * si
             one = (1.0 - Si) * (1.0 + Si)
-            if v <= 0.0 or one <= 0.0 or Si >= 1.0:
+            if wi <= 0.0 or one <= 0.0 or Si >= 1.0:
                 return 0
             c = math.sqrt(one)
-            nfs = g1[i] / (v * c)
+            v = math.sqrt(wi)
+            nfw = 4.0 * B * g1[i] / c
             nfS = g2[i] / v
-            change = max(change, abs(h * (nfs - fs[i])) + abs(h * (nfS - fS[i])))
-            fs[i] = nfs
+            change = max(change, abs(h * (nfw - fs[i])) / wscale + abs(h * (nfS - fS[i])))
+            fs[i] = nfw
             fS[i] = nfS
             cs[i] = c
             work[5, i] = Si
+            work[6, i] = v
         # converged, or stalled at the rounding level of the stage values
         if change <= 4e-16 or (it > 2 and change < 4e-15 and change >= 0.5 * prev):
             ok = True
@@ -222,16 +226,19 @@ def _step(za, zb, kind, y, A, B, beta, cp, pmode, work):
         prev = change
     if not ok:
         return -1
-    ds = dS = dD = dX = 0.0
+    dw = ds = dS = dD = dX = 0.0
     for j in range(NS):
-        ds += COL_B[j] * fs[j]
+        sig = g1[j] / (work[6, j] * cs[j])  # dsigma/dzeta = (dm/dzeta) / (V cos theta)
+        dw += COL_B[j] * fs[j]
         dS += COL_B[j] * fS[j]
-        dD -= COL_B[j] * work[5, j] * fs[j]
-        dX -= COL_B[j] * cs[j] * fs[j]
+        ds += COL_B[j] * sig
+        dD -= COL_B[j] * work[5, j] * sig
+        dX -= COL_B[j] * g1[j] / work[6, j]
     y[0] += h * ds
     y[1] += h * dS
     y[2] += h * dD
     y[3] += h * dX
+    y[4] += h * dw
     return 1
 
 
@@ -242,7 +249,7 @@ def _locate(za, zb, fb, kind, y0, A, B, beta, cp, pmode, work, st):
     ``fb`` is sigma(zb) - st[0] <= 0. Illinois false position on the end of a shortened
     step, whose end value is the collocation's own (order 2 NS), not an interpolant.
     """
-    y = work[7]
+    y = work[9]
     lo, hi = za, zb
     flo, fhi = y0[0] - st[0], fb
     side = 0
@@ -250,7 +257,7 @@ def _locate(za, zb, fb, kind, y0, A, B, beta, cp, pmode, work, st):
         z = lo - flo * (hi - lo) / (fhi - flo)
         if not (min(lo, hi) < z < max(lo, hi)):
             z = 0.5 * (lo + hi)
-        for i in range(4):
+        for i in range(5):
             y[i] = y0[i]
         if _step(za, z, kind, y, A, B, beta, cp, pmode, work) != 1:
             return
@@ -280,14 +287,14 @@ def _piece(za, zb, kind, y, A, B, beta, cp, pmode, work, st):
     """
     h = (zb - za) / SUBSTEPS
     z = za
-    save = work[6]
+    save = work[8]
     while True:
         if (h > 0.0 and z >= zb) or (h < 0.0 and z <= zb):
             return 1
         end = z + h
         if (h > 0.0 and end > zb) or (h < 0.0 and end < zb):
             end = zb
-        for i in range(4):
+        for i in range(5):
             save[i] = y[i]
         res = _step(z, end, kind, y, A, B, beta, cp, pmode, work)
         if res == 1:
@@ -297,7 +304,7 @@ def _piece(za, zb, kind, y, A, B, beta, cp, pmode, work, st):
             continue
         if res == 0:
             return 0
-        for i in range(4):
+        for i in range(5):
             y[i] = save[i]
         h = 0.5 * h
         if abs(h) <= 1e-6 * abs(zb - za):
@@ -311,7 +318,7 @@ def _integrate(ml, vl, A, B, beta, cp, pmode, gmode, y, work, st):
     ``y`` ends as (sigma_0, sin theta_tip, D_tip, X_r tip). Returns False where m_L is
     too large (sin theta >= 1 or V <= 0 on the way).
     """
-    y[0], y[1], y[2], y[3] = 1.0, 0.0, 0.0, 0.0
+    y[0], y[1], y[2], y[3], y[4] = 1.0, 0.0, 0.0, 0.0, (A + 2.0 * B) ** 2
     if ml > XI_SPLIT:
         if gmode == 0:
             if vl <= 0.0:
@@ -333,7 +340,7 @@ def _integrate(ml, vl, A, B, beta, cp, pmode, gmode, y, work, st):
     mt = math.sqrt(min(ml, _HALF_PI))
     # grading towards the tip: the shear's branch point at mu = i A / (2 sqrt(B))
     k = 0
-    if B > 0.0:
+    if B > 0.0 and A > 0.0:  # with A = 0 the integrand is analytic in mu
         d = A / (2.0 * math.sqrt(B))
         while k < MAX_GRADE and mt * 0.5**k > d:
             k += 1
@@ -342,7 +349,9 @@ def _integrate(ml, vl, A, B, beta, cp, pmode, gmode, y, work, st):
         if _piece(a, 0.5 * a, 0, y, A, B, beta, cp, pmode, work, st) != 1:
             return False
         a = 0.5 * a
-    return _piece(a, 0.0, 0, y, A, B, beta, cp, pmode, work, st) == 1
+    if _piece(a, 0.0, 0, y, A, B, beta, cp, pmode, work, st) != 1:
+        return False
+    return True
 
 
 @_jit
@@ -362,8 +371,16 @@ def _tip_end(y, sig):
 
 @_jit
 def _residual(y, A, B):
-    s = y[0]
-    return s * (A + B * s) / (A + B)
+    """Sigma_0 (A + B sigma_0) / (A + B) = (V_0^2 - A^2) / (4 B (A + B)).
+
+    The first form where the load's shear dominates (A >= B: no cancellation in
+    sigma_0), the second, from the regular state W = V^2, where the weight's does (it
+    stays linear in m_L as Q -> 0, where sigma_0 ~ sqrt(m_L* - m_L)).
+    """
+    if A >= B:
+        s = y[0]
+        return s * (A + B * s) / (A + B)
+    return (y[4] - A * A) / (4.0 * B * (A + B))
 
 
 @_jit
@@ -375,9 +392,9 @@ def _solve_w(A, B, beta, cp, pmode, gmode, out):
 
     Returns False where the root reaches collapse first (law seed-eq8 only).
     """
-    y = np.zeros(4)
-    best = np.zeros(4)
-    work = np.zeros((8, NS))
+    y = np.zeros(5)
+    best = np.zeros(5)
+    work = np.zeros((10, NS))
     st = np.array([-1.0, 0.0, 0.0, 0.0])
     mcap = min(A + B, PI_HI)
     use_v = False
@@ -393,7 +410,7 @@ def _solve_w(A, B, beta, cp, pmode, gmode, out):
             use_v = True
             lo, flo = _V_SPLIT, r
             hi = math.sqrt(max((PI_HI - mcap) + PI_LO, 0.0)) if mcap < PI_HI else 0.0
-            for i in range(4):
+            for i in range(5):
                 best[i] = y[i]
         else:
             hi, fhi, hi_ok = XI_SPLIT, r, ok
@@ -411,17 +428,23 @@ def _solve_w(A, B, beta, cp, pmode, gmode, out):
                 out[0], out[1], out[2], out[3], out[4] = hi, y[2], y[1], 1.0 - y[3], n
                 out[5] = math.sqrt(max((PI_HI - hi) + PI_LO, 0.0))
                 return True
-            for i in range(4):
+            for i in range(5):
                 best[i] = y[i]
     fbest = math.inf
     xbest = hi
     side = 0
+    lo_prev, flo_prev = math.nan, math.nan
     for _ in range(MAX_ROOT):
         if hi_ok and fhi < 0.0:
             x = lo - flo * (hi - lo) / (fhi - flo)
-            if not (min(lo, hi) < x < max(lo, hi)):
-                x = 0.5 * (lo + hi)
+        elif flo_prev == flo_prev and flo_prev != flo:
+            # no value at hi (infeasible): the secant through the last two points below
+            # the root (with Q = 0 the root is where the tip's shear reaches zero, the
+            # edge of feasibility, and is approached from below only)
+            x = lo - flo * (lo - lo_prev) / (flo - flo_prev)
         else:
+            x = math.nan
+        if not (min(lo, hi) < x < max(lo, hi)):
             x = 0.5 * (lo + hi)
         ml = (PI_HI - x * x) + PI_LO if use_v else x
         ok = _integrate(ml, x, A, B, beta, cp, pmode, gmode, y, work, st)
@@ -430,9 +453,10 @@ def _solve_w(A, B, beta, cp, pmode, gmode, out):
             r = _residual(y, A, B)
             if abs(y[0]) < fbest:
                 fbest, xbest = abs(y[0]), x
-                for i in range(4):
+                for i in range(5):
                     best[i] = y[i]
             if r > 0.0:
+                lo_prev, flo_prev = lo, flo
                 lo, flo = x, r
                 if side == 1 and hi_ok:
                     fhi *= 0.5
@@ -501,8 +525,8 @@ def solve_weighted(A, B, beta, cp, pmode, gmode) -> np.ndarray:
 @_jit
 def _station(A, B, beta, ml, vl, sig, cp, pmode, gmode, out):
     """(D, X_r) over L at sigma = ``sig`` of the solved tube (root moment ml, v_L = vl)."""
-    y = np.zeros(4)
-    work = np.zeros((8, NS))
+    y = np.zeros(5)
+    work = np.zeros((10, NS))
     st = np.array([sig, 0.0, 0.0, 0.0])
     if sig >= 1.0:
         out[0], out[1] = 0.0, 0.0
