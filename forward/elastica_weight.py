@@ -38,13 +38,21 @@ the root (m = m_L, sigma = 1, sin theta = 0) the tube is integrated towards the 
 
 D the drop of the section below the root and X_r its horizontal distance from the root
 (both over L). The tip is where m = 0; the length condition is sigma(m = 0) = 0. The
-residual is taken as
+shear enters through W = V^2, carried as the state beside S = sin theta,
 
-    r(m_L) = sigma_0 (A + B sigma_0) / (A + B),   sigma_0 = sigma(m = 0),
+    dW/dm = 4 B / cos theta,   V = sqrt(W),   W(m_L) = (A + 2 B)^2,                 (3)
 
-which has the sign of sigma_0 and equals it for B = 0. The factor removes a square-root
-branch: with Q = 0 the shear V vanishes at the tip and sigma_0 ~ sqrt(m_L* - m_L), while
-V_0^2 - A^2 = 4 B sigma_0 (A + B sigma_0) obeys d(V^2)/dm = 4 B / cos theta, regular.
+(from dV/dm = 2 B dsigma/dm), with sigma, D and X_r quadratures of (2). W is regular
+where the shear vanishes (Q = 0 at the tip, V -> 0), where sigma is not. The residual is
+
+    r(m_L) = sigma_0 (A + B sigma_0) / (A + B) = (W_0 - A^2) / (4 B (A + B)),
+
+sigma_0 = sigma(m = 0), W_0 = W(m = 0): it has the sign of sigma_0 and equals it for
+B = 0. The first form is used where A >= B (no cancellation in sigma_0), the second
+where the weight's shear dominates: with Q = 0, sigma_0 ~ sqrt(m_L* - m_L) near the root
+of r, while W_0 is linear there. The outputs are then carried along the straight end
+over the sigma_0 left by rounding (the curvature at the tip is O(sigma^2)), so that
+sigma_0 ~ 1e-8 does not enter them.
 
 Monotonicity and uniqueness. Take m_1 < m_2 and compare the two integrations of (2) at
 the same m < m_1. At m = m_1 the first starts (sigma = 1, S = 0) while the second has
@@ -67,29 +75,35 @@ the collapse criterion on the root moment, M(L) = f pi p R^3, stands exactly as 
 weightless module; elsewhere the tangential component (Q + w s) sin theta is a tension
 that would raise the local wrinkling moment by 1 + T / (p pi R^2), left out for the
 reasons given in :mod:`.elastica` (it vanishes at the root and is O(R / L) elsewhere).
-Near and beyond the small-rotation collapse the conclusions of :mod:`.elastica` carry
-over: under eq. 1 ("comer") d(sin theta)/dm grows like (pi - m)^(-3/2) at the root, so
-its integral from m_L diverges as m_L -> pi and sin theta would pass 1 before the tip:
-the root moment stays below pi p R^3 for every finite load and weight, no limit point,
-a steep but finite rise of the deflection past Q L + w L^2 / 2 = pi p R^3. Under the
+Near and beyond the small-rotation collapse: under eq. 1 ("comer") d(sin theta)/dm
+grows like (pi - m)^(-3/2) at the root while V <= A + 2 B, so its integral from m_L
+diverges as m_L -> pi and sin theta would pass 1 before the tip: the root moment stays
+below pi p R^3 for every finite load and weight, and the root turns like a hinge whose
+rotation grows without bound as its moment nears pi p R^3, as in :mod:`.elastica`. The
+tip deflection is finite for every load and rises steeply but finitely past
+Q L + w L^2 / 2 = pi p R^3. That it rises monotonically with Q (no limit point) is
+proved in :mod:`.elastica` for w = 0 only; with weight it is checked, not proved, on the
+tests' load sweeps (tests/forward/test_elastica_weight.py). Under the
 printed eqs. 8-9 ("seed-eq8") the integral stays finite, the root can reach pi p R^3 at
 a finite load (r(pi) > 0), and there the functions return +inf, as the weightless
 module does.
 
 Numerics
 --------
-Equations (2) are integrated in pieces in the tables' variables, from the root towards
-the tip: on the collapse side in v = sqrt(pi - m) (graded geometrically from v_L towards
-sqrt(pi/4) under eq. 1, where c ~ v^-3), on the onset side in u = sqrt(m - pi/2), and on
-the unwrinkled part in mu = sqrt(m) (c = 1/pi), graded geometrically towards the tip
-when A is small against sqrt(B): the shear V = sqrt(A^2 + 4 B m + ...) has its branch
-point at mu = i A / (2 sqrt(B)), and with A = 0 the integrand is analytic in mu. Each
-piece is one step of the 12-stage Gauss-Legendre collocation method (order 24, the
-stage equations solved by fixed-point iteration, halving the step where that does not
-converge); c is read from the tables at the stage's u or v directly, as in
-:mod:`.elastica`. The root moment is found by the Illinois variant of false position,
-in m_L on m_L <= 3 pi / 4 and in v_L = sqrt(pi - m_L) beyond (so that pi - m_L keeps its
-relative precision near collapse).
+Equations (2)-(3) are integrated in pieces in the tables' variables, from the root
+towards the tip: on the collapse side in v = sqrt(pi - m) (graded geometrically from
+v_L towards sqrt(pi/4) under eq. 1, where c ~ v^-3), on the onset side in
+u = sqrt(m - pi/2), and on the unwrinkled part in mu = sqrt(m) (c = 1/pi), graded
+geometrically towards the tip when 0 < A is small against sqrt(B): the shear
+V ~ sqrt(A^2 + 4 B m) has its branch point at mu = i A / (2 sqrt(B)) (with A = 0 the
+integrand is analytic in mu). Each piece is one step of the 12-stage Gauss-Legendre
+collocation method (order 24; the stage equations for (W, S) solved by fixed-point
+iteration, halving the step where that does not converge); c is read from the tables at
+the stage's u or v directly, as in :mod:`.elastica`. The root moment is found by the
+Illinois variant of false position, in m_L on m_L <= 3 pi / 4 and in v_L = sqrt(pi - m_L)
+beyond (so that pi - m_L keeps its relative precision near collapse); where the upper
+end is infeasible, by the secant through the last two points below the root. About 7
+integrations per element on the benchmark's wrinkled configurations.
 
 Accuracy: tests/forward/test_elastica_weight.py, against a shooting solution of (1) in
 arc length (scipy solve_ivp, DOP853, rtol 1e-12) written in the test. The conditioning
