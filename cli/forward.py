@@ -12,7 +12,10 @@ the deformed horizontal distance to the load, :mod:`evertcal.forward.elastica`):
 deflection is vertical, the horizontal shortening and the root moment Q X(L) are printed
 beside it, and the root stress and collapse margin use that root moment. Under eq. 1 the
 root moment stays below pi p R^3 for every load, so the deflection is finite beyond the
-small-rotation Q_max (printed for reference). Self-weight is not modelled there.
+small-rotation Q_max (printed for reference). With ``--weight-per-length`` the elastica
+carries its weight too (:mod:`evertcal.forward.elastica_weight`): the deflection, angle,
+slope and shortening are measured from the unloaded, sagging tube (its sag printed
+beside them) and the root moment is the total, load and weight.
 """
 
 from __future__ import annotations
@@ -121,18 +124,33 @@ def _cmd_forward(args) -> int:
 def _cmd_elastica(args) -> int:
     from .. import forward as fw
 
-    if args.weight_per_length > 0:
-        raise ValueError(
-            f"--weight-per-length must be 0 with --geometry elastica, got "
-            f"{args.weight_per_length!r} N/m: self-weight is not modelled at large rotation"
-        )
+    w = args.weight_per_length
     beam = (args.load, args.length, args.pressure, args.radius, args.thickness)
-    e = fw.elastica_tip(*beam, args.modulus, law=args.law)
+    e = fw.elastica_tip(*beam, args.modulus, law=args.law, weight_per_length=w)
     y, short = float(e.tip_deflection), float(e.horizontal_shortening)
     ratio = abs(float(e.root_moment_ratio))
-    # the root moment is Q X(L): the stress at the root is that of a beam of length X(L)
-    arm = args.length - short
-    stress = float(fw.root_stress(args.load, arm, *beam[2:])) if math.isfinite(arm) else math.inf
+    sag = 0.0
+    if w > 0:
+        # the root moment of load and weight, ratio pi p R^3: the stress of that moment
+        unloaded = fw.elastica_tip(
+            0.0,
+            *beam[1:],
+            args.modulus,
+            law=args.law,
+            weight_per_length=w,
+            relative_to_unloaded=False,
+        )
+        sag = float(unloaded.tip_deflection)
+        moment = ratio * math.pi * args.pressure * args.radius**3
+        stress = (
+            float(fw.root_stress(moment / args.length, *beam[1:])) if math.isfinite(y) else math.inf
+        )
+    else:
+        # the root moment is Q X(L): the stress at the root is that of a beam of length X(L)
+        arm = args.length - short
+        stress = (
+            float(fw.root_stress(args.load, arm, *beam[2:])) if math.isfinite(arm) else math.inf
+        )
     qmax = float(fw.collapse_load(args.length, args.pressure, args.radius))
     margin = 1.0 - ratio
     out = {
@@ -145,8 +163,10 @@ def _cmd_elastica(args) -> int:
         # the small-rotation collapse load pi p R^3 / L, for reference
         "collapse_load": {"value": qmax, "unit": "N"},
         "collapse_margin": {"value": margin, "unit": "1"},
-        "weight_per_length": {"value": 0.0, "unit": "N/m"},
-        "measured_from": "unloaded, straight",
+        "weight_per_length": {"value": w, "unit": "N/m"},
+        # the unloaded tube's tip sag under its own weight (the elastica's); 0 without weight
+        "self_weight_sag": {"value": sag, "unit": "m"},
+        "measured_from": "unloaded, sagging" if w > 0 else "unloaded, straight",
         "law": args.law,
         "geometry": "elastica",
         "collapsed": bool(margin <= 0),
@@ -155,14 +175,26 @@ def _cmd_elastica(args) -> int:
         print(dumps(out))
         return 0
     print(f"law              {args.law}")
-    print("geometry         elastica (large rotation; self-weight neglected)")
+    if w > 0 and math.isinf(sag):
+        print(
+            f"geometry         elastica (large rotation; self-weight {w:.4g} N/m: more than "
+            "the unloaded tube can carry)"
+        )
+    elif w > 0:
+        print(
+            f"geometry         elastica (large rotation; self-weight {w:.4g} N/m: the unloaded "
+            f"tube sags {sag * 1e3:.4g} mm at the tip; the values below are measured from it)"
+        )
+    else:
+        print("geometry         elastica (large rotation; self-weight neglected)")
     if margin <= 0:
         print("COLLAPSED: the root moment Q X(L) reached pi p R^3")
     print(f"tip deflection   {y * 1e3:.4g} mm (vertical)")
     print(f"shortening       {short * 1e3:.4g} mm (horizontal, L - X(L))")
     angle = math.degrees(float(e.tip_angle))
     print(f"tip angle        {angle:.4g} deg (slope {float(e.tip_slope):.4g})")
-    print(f"root moment      {100 * ratio:.4g} % of pi p R^3 (Q X(L))")
+    what = "Q X(L) + the weight's" if w > 0 else "Q X(L)"
+    print(f"root moment      {100 * ratio:.4g} % of pi p R^3 ({what})")
     print(f"root stress      {stress / 1e6:.4g} MPa")
     print(
         f"Q_max            {qmax:.4g} N (small rotation, pi p R^3 / L; load / Q_max "

@@ -65,11 +65,44 @@ def test_elastica_text_output(capsys):
     assert "COLLAPSED" not in out
 
 
-def test_elastica_refuses_self_weight(capsys):
+def test_elastica_with_self_weight_matches_the_library(capsys):
+    doc = _json(capsys, "--geometry", "elastica", "--weight-per-length", "0.07N/m")
+    e = forward.elastica_tip(*SI, weight_per_length=0.07)
+    _, L, p, R, t, E = SI
+    for key in ("tip_deflection", "horizontal_shortening", "tip_slope", "tip_angle"):
+        assert math.isclose(doc[key]["value"], float(getattr(e, key)), rel_tol=1e-14), key
+    assert doc["weight_per_length"]["value"] == 0.07
+    assert doc["measured_from"] == "unloaded, sagging"
+    sag = forward.elastica_tip(0.0, L, p, R, t, E, weight_per_length=0.07)
+    assert sag.tip_deflection == 0.0  # measured from the sagging state: nothing unloaded
+    total = forward.elastica_tip(
+        0.0, L, p, R, t, E, weight_per_length=0.07, relative_to_unloaded=False
+    )
+    assert math.isclose(doc["self_weight_sag"]["value"], float(total.tip_deflection))
+    # the weight adds to the root moment: a smaller margin than without it
+    assert math.isclose(doc["collapse_margin"]["value"], 1 - float(e.root_moment_ratio))
+    weightless = forward.elastica_tip(*SI)
+    assert float(e.root_moment_ratio) > float(weightless.root_moment_ratio)
+    moment = float(e.root_moment_ratio) * math.pi * p * R**3
+    assert math.isclose(
+        doc["root_stress"]["value"], float(forward.root_stress(moment / L, L, p, R, t))
+    )
+
+
+def test_elastica_with_self_weight_text_output(capsys):
+    assert main(["forward", *BEAM, "--geometry", "elastica", "--weight-per-length", "0.07N/m"]) == 0
+    out = capsys.readouterr().out
+    y = float(forward.elastica_tip(*SI, weight_per_length=0.07).tip_deflection)
+    assert "self-weight 0.07 N/m: the unloaded tube sags" in out
+    assert f"tip deflection   {y * 1e3:.4g} mm (vertical)" in out
+
+
+def test_elastica_refuses_a_load_against_gravity_with_weight(capsys):
+    beam = ["--load=-0.2N", *BEAM[2:]]  # BEAM starts with --load 0.2N
     with pytest.raises(SystemExit) as exc:
-        main(["forward", *BEAM, "--geometry", "elastica", "--weight-per-length", "0.07N/m"])
+        main(["forward", *beam, "--geometry", "elastica", "--weight-per-length", "0.07N/m"])
     assert exc.value.code == 2
-    assert "--weight-per-length must be 0 with --geometry elastica" in capsys.readouterr().err
+    assert "load must be >= 0 N where weight_per_length > 0" in capsys.readouterr().err
 
 
 def test_unknown_geometry_is_refused(capsys):
