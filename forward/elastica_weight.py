@@ -352,12 +352,21 @@ def _integrate(ml, vl, A, B, beta, cp, pmode, gmode, y, work, st):
         if _piece(ut, 0.0, 1, y, A, B, beta, cp, pmode, work, st) != 1:
             return False
     mt = math.sqrt(min(ml, _HALF_PI))
-    # grading towards the tip: the shear's branch point at mu = i A / (2 sqrt(B))
+    # grading towards the tip: the shear's branch point at mu = i A / (2 sqrt(B)) (with
+    # A = 0 the integrand is analytic in mu), and where the tip is near vertical the zero
+    # of cos theta at 1 - S(mu) = 0, |mu| ~ mu_t (eps / (eps + S_tip - S_t))^(1/3) from
+    # S - S_tip ~ mu^3 or mu^4 (eps = 1 - S_tip, estimated by the caller in st[4])
     k = 0
-    if B > 0.0 and A > 0.0:  # with A = 0 the integrand is analytic in mu
+    d = math.inf
+    if B > 0.0 and A > 0.0:
         d = A / (2.0 * math.sqrt(B))
-        while k < MAX_GRADE and mt * 0.5**k > d:
-            k += 1
+    if st[4] > 0.0:
+        eps = 1.0 - st[4]
+        ds = st[4] - y[1]
+        if ds > 0.0 and eps < 0.5:
+            d = min(d, 0.5 * mt * (eps / (eps + ds)) ** (1.0 / 3.0))
+    while k < MAX_GRADE and mt * 0.5**k > d:
+        k += 1
     a = mt
     for _ in range(k):
         if _piece(a, 0.5 * a, 0, y, A, B, beta, cp, pmode, work, st) != 1:
@@ -409,7 +418,7 @@ def _solve_w(A, B, beta, cp, pmode, gmode, out):
     y = np.zeros(5)
     best = np.zeros(5)
     work = np.zeros((10, NS))
-    st = np.array([-1.0, 0.0, 0.0, 0.0])
+    st = np.array([-1.0, 0.0, 0.0, 0.0, -1.0])  # st[4]: sin theta_tip of the last trial
     mcap = min(A + B, PI_HI)
     use_v = False
     lo, hi = 0.0, mcap  # in m_L; r(lo) > 0
@@ -418,6 +427,8 @@ def _solve_w(A, B, beta, cp, pmode, gmode, out):
     if mcap > XI_SPLIT:
         ok = _integrate(XI_SPLIT, _V_SPLIT, A, B, beta, cp, pmode, gmode, y, work, st)
         n += 1
+        if ok:
+            st[4] = y[1]
         r = _residual(y, A, B) if ok else -1.0
         if ok and r > 0.0:
             # in v_L, decreasing towards the root: lo = sqrt(pi/4) (r > 0), hi = v_cap
@@ -432,6 +443,8 @@ def _solve_w(A, B, beta, cp, pmode, gmode, out):
         ml = (PI_HI - hi * hi) + PI_LO if use_v else hi
         ok = _integrate(ml, hi, A, B, beta, cp, pmode, gmode, y, work, st)
         n += 1
+        if ok:
+            st[4] = y[1]
         if ok:
             fhi = _residual(y, A, B)
             hi_ok = True
@@ -463,6 +476,8 @@ def _solve_w(A, B, beta, cp, pmode, gmode, out):
         ml = (PI_HI - x * x) + PI_LO if use_v else x
         ok = _integrate(ml, x, A, B, beta, cp, pmode, gmode, y, work, st)
         n += 1
+        if ok:
+            st[4] = y[1]
         if ok:
             r = _residual(y, A, B)
             if abs(y[0]) < fbest:
@@ -537,11 +552,11 @@ def solve_weighted(A, B, beta, cp, pmode, gmode) -> np.ndarray:
 
 
 @_jit
-def _station(A, B, beta, ml, vl, sig, cp, pmode, gmode, out):
-    """(D, X_r) over L at sigma = ``sig`` of the solved tube (root moment ml, v_L = vl)."""
+def _station(A, B, beta, ml, vl, stip, sig, cp, pmode, gmode, out):
+    """(D, X_r) over L at sigma = ``sig`` of the solved tube (m_L, v_L, sin theta_tip)."""
     y = np.zeros(5)
     work = np.zeros((10, NS))
-    st = np.array([sig, 0.0, 0.0, 0.0])
+    st = np.array([sig, 0.0, 0.0, 0.0, stip])
     if sig >= 1.0:
         out[0], out[1] = 0.0, 0.0
         return
@@ -626,7 +641,8 @@ def _profile_total(s, Q, w, L, p, R, t, E, law):
     from .deflection import deflection_profile
     from .elastica import _coefs
 
-    y_tip, _, _, mroot, vl, big = _total(Q, w, L, p, R, t, E, law)
+    y_tip, _, ang, mroot, vl, big = _total(Q, w, L, p, R, t, E, law)
+    stip = np.sin(ang)  # the tip-side grading's estimate only
     _, cp, gmode, pmode = _coefs(law)
     A, B, beta = _groups(Q, w, L, p, R, t, E)
     x_out = L - s
@@ -650,7 +666,7 @@ def _profile_total(s, Q, w, L, p, R, t, E, law):
         if not np.isfinite(y_tip[j]):
             x_out[j], y_out[j] = 0.0, np.inf
             continue
-        _station(A[j], B[j], beta[j], mroot[j], vl[j], s[j] / L[j], cp, pmode, gmode, row)
+        _station(A[j], B[j], beta[j], mroot[j], vl[j], stip[j], s[j] / L[j], cp, pmode, gmode, row)
         y_out[j] = row[0] * L[j]
         x_out[j] = row[1] * L[j]
     return x_out, y_out

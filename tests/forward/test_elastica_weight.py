@@ -104,7 +104,8 @@ def _shoot(q, w, length, p, r, t, e, positions=()):
 
 
 # the grid: (modulus, weight N/m, load / Q_max). w = 1 N/m wrinkles the unloaded root
-# (w L^2 / 2 = 0.96 pi p R^3); E / 5 gives tip angles up to 1.45 rad.
+# (w L^2 / 2 = 0.96 pi p R^3); E / 5 gives tip angles up to 1.45 rad, E / 50 and E / 100
+# a tip within 0.03 and 0.01 rad of vertical (1 - sin theta_tip = 4.4e-4 and 4.9e-5).
 GRID = [
     (E, W_SEED, 0.0),
     (E, W_SEED, 0.5),
@@ -116,6 +117,8 @@ GRID = [
     (E / 5, 0.5, 0.3),
     (E / 5, 0.5, 1.5),
     (E / 5, 0.5, 3.0),
+    (E / 50, 0.5, 1.0),
+    (E / 100, W_SEED, 1.0),
 ]
 
 
