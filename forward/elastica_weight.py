@@ -106,11 +106,18 @@ end is infeasible, by the secant through the last two points below the root. Abo
 integrations per element on the benchmark's wrinkled configurations.
 
 Accuracy: tests/forward/test_elastica_weight.py, against a shooting solution of (1) in
-arc length (scipy solve_ivp, DOP853, rtol 1e-12) written in the test. The conditioning
-limits of :mod:`.elastica` apply: near vertical (theta_tip -> pi/2) the tip's cos theta
-is formed from sin theta integrated from the root, which loses
-log10(1 / (1 - sin theta_tip)) digits; the weightless module avoids this with its first
-integral, here there is none. Derivatives for calibration are not provided.
+arc length (scipy solve_ivp, DOP853, rtol 1e-13) written in the test: about 1e-11
+relative or better in the tip deflection, angle, shortening, root moment and profile,
+over loads 0-3 Q_max, weights 0.07-1 N/m (up to an unloaded root already wrinkled) and
+tip angles up to 0.01 rad from vertical. With B = 0 it agrees with the first-integral
+solver of :mod:`.elastica` to 3e-12 over A in [0.1, 100], beta in [0.01, 3]. Near
+vertical the tip's cos theta is formed from sin theta integrated from the root (the
+weightless module keeps 1 - sin theta_tip exact through its first integral; here there
+is none), so the tip angle and the shortening lose digits: against the weightless solver
+with w = 1e-12 N/m, 4e-13 at 1 - sin theta_tip = 2e-8, 5e-10 at 1e-14, 1e-8 to 4e-8
+where the tip hangs vertical to double precision; the deflection and the root moment
+keep 4e-13 throughout. Near collapse the tables' conditioning of :mod:`.elastica`
+applies. Derivatives for calibration are not provided.
 
 The measured deflection
 -----------------------

@@ -34,10 +34,11 @@ Q_MAX = np.pi * P * R**3 / L
 W_SEED = 0.07
 """N/m: two layers of 50.8 um LDPE (an everted tube with its tail inside, issue 11)."""
 
-ODE_TOL = 1e-9
+ODE_TOL = 1e-10
 """Agreement with the shooting solution. Its own rtol is 1e-13 (at rtol 1e-12 it was
-itself 2e-10 off at the smallest angle); the worst seen over the grid below was ~5e-10,
-in the tip angle and shortening of the soft tube at three times Q_max (theta_tip 1.45 rad)."""
+itself 2e-10 off at the smallest angle); the worst seen over the grid below was 1.2e-11
+(the tip angle at 0.007 rad, Q = 0), and 3.8e-11 over a wider grid of 30 cases in the
+tip values and profile points (loads 0-3 Q_max, w 0.07-1 N/m, E and E / 5)."""
 
 
 # --------------------------------------------------------------------------- reference
