@@ -200,8 +200,23 @@ def test_small_rotation_limit_is_forward_weight(a, b):
     for relative in (False, True):
         c = [v for r, v in scaled if r == relative]
         if c:  # (1 - ratio) / beta^2 converges: O(beta^2) relative change per step
-            assert c[-1] == pytest.approx(c[-2], rel=2e-3)
-            assert c[-2] == pytest.approx(c[-3], rel=2e-2)
+            assert c[-1] == pytest.approx(c[-2], rel=1e-4)
+            assert c[-2] == pytest.approx(c[-3], rel=1e-3)
+
+
+def test_vanishing_loads_tend_to_forward_weight():
+    # the seed's tube with load and weight both scaled by eps -> 0: the rotations scale
+    # with eps, and the elastica's relative correction with eps^2
+    q0, w0 = 0.5 * Q_MAX, 0.5
+    scaled = []
+    for eps in (1e-1, 1e-2, 1e-3):
+        kw = {"weight_per_length": eps * w0, "relative_to_unloaded": False}
+        small = float(tip_deflection(eps * q0, L, P, R, T, E, **kw))
+        ratio = float(elastica_tip(eps * q0, L, P, R, T, E, **kw).tip_deflection) / small
+        assert 0 < 1 - ratio
+        scaled.append((1 - ratio) / eps**2)
+    assert scaled[-1] == pytest.approx(scaled[-2], rel=1e-4)
+    assert scaled[-2] == pytest.approx(scaled[-3], rel=1e-3)
 
 
 def test_tiny_rotations_return_the_small_rotation_values():
