@@ -1,8 +1,11 @@
 """The self-weight cost benchmark measures both models in one run and reports their ratio."""
 
+import pytest
+
 from evertcal.bench.ops import self_weight_cost
 
 
+@pytest.mark.slow  # compiles four models' logp and gradient (about 30 s): not for every run
 def test_self_weight_cost_reports_a_ratio_of_its_own_two_timings():
     r = self_weight_cost(reps=3, rounds=1)
     assert r["tip_rows"] > 0 and r["weight_per_length_N_m"] == 0.07
