@@ -508,9 +508,21 @@ class Design:
         return cache[name]
 
     def khat(self, chosen) -> tuple[float, float]:
-        """(max Pareto k, share of outcomes above ArviZ's threshold) of a batch's update."""
+        """(max Pareto k, share of outcomes above ArviZ's threshold) of a batch's estimates.
+
+        An outcome counts once, above the threshold if any estimate it enters is: its
+        update under its own run, and for ``discriminate`` its evidence under the other
+        run too (the other law's log p(y), whose weights degenerate first where the laws
+        part). A k that cannot be estimated (NaN: the weights are too degenerate to fit
+        a tail) counts as above the threshold and as infinite in the maximum.
+        """
         ll = self.total(chosen)
-        ks = [self.psis(chosen, key)[1] for key in ll if key[0] == key[1]]
-        k = np.concatenate(ks)
+        keys = [key for key in ll if self.goal == "discriminate" or key[0] == key[1]]
         limit = good_k(ll[next(iter(ll))].shape[-1])
-        return float(np.max(k)), float(np.mean(k > limit))
+        ks, bad = [], []
+        for a in sorted({key[0] for key in keys}):
+            k = np.stack([self.psis(chosen, key)[1] for key in keys if key[0] == a])
+            k = np.where(np.isnan(k), np.inf, k)
+            ks.append(k.max(axis=0))
+            bad.append((k > limit).any(axis=0))
+        return float(np.max(np.concatenate(ks))), float(np.mean(np.concatenate(bad)))

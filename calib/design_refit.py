@@ -158,7 +158,7 @@ def flagged_outcomes(d, i: int, a: int) -> np.ndarray:
         if key[0] != a:
             continue
         _, k = d.psis([i], key)
-        flags.append(k > good_k(d.ll[i][key].shape[-1]))
+        flags.append(~(k <= good_k(d.ll[i][key].shape[-1])))  # NaN k: degenerate, flagged
     return np.any(flags, axis=0)
 
 

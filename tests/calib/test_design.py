@@ -507,3 +507,43 @@ def test_study_resumes_in_its_folder_and_refuses_another_configuration(tmp_path,
     assert design_study.study(3, **kw)["rates"]["best"]["n"] == 6 and not calls
     with pytest.raises(ValueError, match="another configuration"):
         design_study.study(3, **kw, seed=5)
+
+
+def test_khat_counts_the_other_laws_evidence_and_an_unfittable_k():
+    """For ``discriminate`` an outcome is flagged when its evidence under the other law is
+    unreliable too; a k that cannot be fitted (NaN: one draw carries all the weight) is
+    flagged and counts as infinite. Both made the demo's top utilities look sound (765 nats
+    reweighted where refits gave 20-45)."""
+    from evertcal.calib import design_refit
+
+    rng = np.random.default_rng(0)
+    n_out, n = 4, 400
+    ll = {key: rng.normal(0.0, 0.1, (n_out, n)) for key in ((0, 0), (0, 1), (1, 0), (1, 1))}
+    d = dc.Design(
+        candidates=[None],
+        names=["load", "displacement"],
+        probs=(0.5, 0.5),
+        ll=[ll],
+        inner=[np.arange(n)] * 2,
+    )
+    kmax, share = d.khat([0])
+    assert share == 0.0 and kmax < 0.5
+    one = np.full(n, -1e4)
+    one[0] = 0.0  # the other law explains outcome 2 of law 1 at one draw only
+    ll[(1, 0)][2] = one
+    assert np.isnan(dc.psis(one[None])[1][0])
+    d = dc.Design(
+        candidates=[None],
+        names=["load", "displacement"],
+        probs=(0.5, 0.5),
+        ll=[ll],
+        inner=[np.arange(n)] * 2,
+    )
+    kmax, share = d.khat([0])
+    assert kmax == np.inf and share == pytest.approx(1 / 8)  # 1 of 2 x 4 outcomes
+    flags = design_refit.flagged_outcomes(d, 0, 1)
+    assert flags.tolist() == [False, False, True, False]
+    # another goal reads the update under the outcome's own run only
+    d.goal = "modulus"
+    d.__dict__.pop("_psis", None)
+    assert d.khat([0])[1] == 0.0
