@@ -86,6 +86,7 @@ Numpy and scipy (and ArviZ's PSIS); never imports PyMC.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -379,7 +380,9 @@ def psis(ll: np.ndarray):
     ll = np.asarray(ll, dtype=np.float64)
     finite = np.where(np.isfinite(ll), ll, -1e300)
     finite = finite - finite.max(axis=-1, keepdims=True)
-    lw, k = array_stats.psislw(-finite, axis=-1)
+    with warnings.catch_warnings():  # degenerate weights: k is NaN, which callers flag
+        warnings.simplefilter("ignore", RuntimeWarning)
+        lw, k = array_stats.psislw(-finite, axis=-1)
     lw = lw - special.logsumexp(lw, axis=-1, keepdims=True)
     return lw, np.asarray(k, dtype=np.float64)
 
