@@ -324,14 +324,16 @@ def _key(item) -> tuple:
 def _check_summary(results: list) -> dict:
     """Reweighted against bridged evidence (nats) where a refit was made and k was sound.
 
-    ``fragile``: verdicts whose Bayes factor is closer to the decisive threshold
-    log(DECISIVE / (1 - DECISIVE)) than the two estimates of a flagged law's evidence are
-    to each other, so that the estimator's error could move them.
+    ``needed_refit``: verdicts whose Bayes factor is closer to the decisive threshold
+    log(DECISIVE / (1 - DECISIVE)) than the reweighted evidence of a flagged law is to its
+    bridged one: the reweighting's error alone could have moved them. (The bridge's own
+    error is not measured here: where k failed, the run's and the refit's draws overlap
+    little.)
     """
     from .design_core import DECISIVE
 
     edge = float(np.log(DECISIVE / (1.0 - DECISIVE)))
-    diffs, flagged, fragile = [], 0, 0
+    diffs, flagged, needed = [], 0, 0
     for r in results:
         gaps = []
         for e in r.get("evidence", {}).values():
@@ -343,12 +345,12 @@ def _check_summary(results: list) -> dict:
             else:
                 diffs.append(e["reweighted"] - e["bridge"])
         if gaps and abs(abs(r["log_bf"]) - edge) < max(gaps):
-            fragile += 1
+            needed += 1
     d = np.asarray(diffs)
     return {
         "n": int(d.size),
         "refits_where_k_failed": flagged,
-        "fragile": fragile,
+        "needed_refit": needed,
         "mean_diff": float(d.mean()) if d.size else None,
         "max_abs_diff": float(np.abs(d).max()) if d.size else None,
     }

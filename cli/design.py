@@ -368,4 +368,9 @@ def _cmd_study(args) -> int:
         )
     if c["refits_where_k_failed"]:
         print(f"refits where Pareto k failed: {c['refits_where_k_failed']}")
+    if c.get("needed_refit"):
+        print(
+            f"verdicts that the reweighting's error alone could have moved (the refits "
+            f"decided them): {c['needed_refit']}"
+        )
     return 0

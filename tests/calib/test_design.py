@@ -442,7 +442,7 @@ def test_study_evidence_reweights_and_refits_where_k_fails(monkeypatch):
     assert e["reweighted"] == pytest.approx(-np.log(400))
 
 
-def test_study_check_summary_compares_estimates_and_counts_fragile_verdicts():
+def test_study_check_summary_compares_estimates_and_counts_verdicts_that_needed_refits():
     from evertcal.calib.design_study import _check_summary
 
     sound = {"reweighted": 1.0, "bridge": 1.2, "flagged": False}
@@ -454,7 +454,7 @@ def test_study_check_summary_compares_estimates_and_counts_fragile_verdicts():
     ]
     c = _check_summary(results)
     assert c["n"] == 2 and c["mean_diff"] == pytest.approx(-0.2)
-    assert c["refits_where_k_failed"] == 2 and c["fragile"] == 1
+    assert c["refits_where_k_failed"] == 2 and c["needed_refit"] == 1
 
 
 def test_study_rates_count_and_refuse_no_replications():

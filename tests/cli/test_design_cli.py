@@ -139,7 +139,13 @@ def test_study_prints_rates_beside_the_designs_forecast(tmp_path, capsys, monkey
         return {
             "rates": {"best": rate},
             "predicted": {"best": {"p_decisive": 0.8, "p_decisive_error": 0.03}},
-            "check": {"n": 2, "mean_diff": 0.01, "max_abs_diff": 0.02, "refits_where_k_failed": 1},
+            "check": {
+                "n": 2,
+                "mean_diff": 0.01,
+                "max_abs_diff": 0.02,
+                "refits_where_k_failed": 1,
+                "needed_refit": 1,
+            },
         }
 
     monkeypatch.setattr(design_study, "study", fake_study)
@@ -149,4 +155,5 @@ def test_study_prints_rates_beside_the_designs_forecast(tmp_path, capsys, monkey
     out = capsys.readouterr().out
     assert "right 3/4 = 0.75 +- 0.22" in out and "design predicted 0.80 +- 0.03" in out
     assert "over 2 refits with sound k" in out and "refits where Pareto k failed: 1" in out
+    assert "(the refits decided them): 1" in out
     assert json.loads((tmp_path / "design_study.json").read_text())["rates"]["best"]["n"] == 4
