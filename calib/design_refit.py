@@ -212,57 +212,33 @@ class TubeRefitter:
 
         md = prepare(self.template)
         self.reason = supported(md, self.settings)
+        self.why = self.reason  # why the last outcome is not refitted on this model
         self.refitter = None if self.reason else Refitter(md, self.settings)
 
     def padded(self, outcome, j: int):
-        """(ModelData of the template's structure, weights) for outcome ``j``; None if it cannot.
+        """(ModelData of the template's structure, weights) for outcome ``j``, or None.
 
-        The tube's deflections and bracket are the loader's reading of the outcome's rows;
-        the template's later deflections get weight 0. Every other row must agree with
-        the template's (ValueError otherwise: the data are not the template's).
+        :func:`evertcal.calib.refit.pad` of the loader's reading of the outcome's rows:
+        the tube's deflections and bracket filled in, the template's later steps at
+        weight 0. None (``why`` says why) where the outcome outlasts the plan or is not
+        of the template's structure.
         """
-        import dataclasses
-
         from .model import prepare
+        from .refit import pad
 
-        if self.refitter is None or int(outcome["k"][j]) >= self.n_steps:
+        self.why = self.reason
+        if self.refitter is None:
             return None
-        md_t = self.refitter.data
-        md_k = prepare(_with_tube(self.run, self.candidate, outcome, j))
-        if md_k.specimens != md_t.specimens or not md_k.collapse:
+        if int(outcome["k"][j]) >= self.n_steps:
+            self.why = "the tube outlasted its plan: one more held step than the template"
             return None
-        sp = md_t.specimens.index(self.name)
-        tip_t, tip_k = md_t.tip, md_k.tip
-        mine_t, mine_k = np.flatnonzero(tip_t["spec"] == sp), np.flatnonzero(tip_k["spec"] == sp)
-        rest_t, rest_k = np.flatnonzero(tip_t["spec"] != sp), np.flatnonzero(tip_k["spec"] != sp)
-        if mine_k.size > mine_t.size or not np.array_equal(tip_t["y"][rest_t], tip_k["y"][rest_k]):
-            raise ValueError(
-                "the outcome's data are not the template's: rows other than the tube's differ"
+        try:
+            return pad(
+                self.refitter.data, prepare(_with_tube(self.run, self.candidate, outcome, j))
             )
-        tip = dict(tip_t)
-        for key, v in tip_t.items():
-            if isinstance(v, np.ndarray) and v.shape == (tip_t["n"],) and v.dtype.kind == "f":
-                v = v.copy()
-                v[mine_t[: mine_k.size]] = tip_k[key][mine_k]
-                tip[key] = v
-        keep = np.ones(tip_t["n"])
-        keep[mine_t[mine_k.size :]] = 0.0
-        c_t, c_k = md_t.collapse, md_k.collapse
-        row_t = np.flatnonzero(c_t["spec"] == sp)
-        row_k = np.flatnonzero(c_k["spec"] == sp)
-        if row_t.size != 1 or row_k.size != 1 or c_t["n"] != c_k["n"]:
+        except ValueError as err:
+            self.why = str(err)
             return None
-        collapse = dict(c_t)
-        for key, v in c_t.items():
-            if (
-                isinstance(v, np.ndarray)
-                and v.shape == (c_t["n"],)
-                and key not in ("spec", "sweep")
-            ):
-                v = v.copy()
-                v[row_t] = c_k[key][row_k]
-                collapse[key] = v
-        return dataclasses.replace(md_t, tip=tip, collapse=collapse), {"tip": keep}
 
     def fit(self, outcome, j: int, *, seed: int = 0, draws=300, tune=300, chains=2):
         """The refit of outcome ``j``: compiled once where the padding applies, else calibrate."""
@@ -273,8 +249,7 @@ class TubeRefitter:
         if padded is None:
             ds = _with_tube(self.run, self.candidate, outcome, j)
             tree = calibrate(ds, self.settings, seed=seed, progress=False, **sampler)
-            why = self.reason or "the outcome's tube is not of the padded template's structure"
-            tree.attrs["refit_path"] = f"calibrate ({why})"
+            tree.attrs["refit_path"] = f"calibrate ({self.why})"
             return tree
         md, weights = padded
         tree = self.refitter.fit(md, weights=weights, seed=seed, **sampler)

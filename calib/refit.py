@@ -303,6 +303,16 @@ def _groups(term: dict) -> dict:
     return {g: np.asarray(v) for g, v in out.items()}
 
 
+def _same_term(a: dict, b: dict) -> bool:
+    if set(a) != set(b):
+        return False
+    for k in a:
+        x, y = np.asarray(a[k]), np.asarray(b[k])
+        if x.shape != y.shape or not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
+            return False
+    return True
+
+
 def pad(template: ModelData, data: ModelData) -> tuple[ModelData, dict]:
     """``data`` in ``template``'s structure, and the weights (module docstring, "Padding").
 
@@ -310,18 +320,21 @@ def pad(template: ModelData, data: ModelData) -> tuple[ModelData, dict]:
     data's values; ``weights`` maps ``"tip"`` and ``"collapse"`` to 0/1 arrays for
     :func:`keep_weights`. Raises ValueError when ``data`` is not of the template's
     experiment: other specimens, groups or sweeps, a term other than the tip
-    deflections and the collapse brackets, more held steps than the template's
-    plan, or conditions that differ from the template's at a step.
+    deflections and the collapse brackets that is not the template's own, more held
+    steps than the template's plan, or conditions that differ from the template's at
+    a step.
     """
     import dataclasses
 
     for what in ("materials", "constructions", "specimens", "sweeps"):
         if list(getattr(template, what)) != list(getattr(data, what)):
             raise ValueError(f"pad: the data's {what} are not the template's")
-    for name in ("slope", "profile", "obstacle"):
-        if _term(template, name) or _term(data, name):
+    for name in ("slope", "profile", "obstacle"):  # filled only where they are the same
+        a, b = _term(template, name), _term(data, name)
+        if (a or b) and not (a and b and _same_term(a, b)):
             raise ValueError(
-                f"pad covers the tip and collapse terms only; the {name} term is present"
+                f"pad fills the tip and collapse terms only; the {name} term differs from "
+                "the template's"
             )
     if not template.tip:
         raise ValueError("pad: the template has no tip deflections")

@@ -275,5 +275,14 @@ def test_pad_refuses_data_of_another_experiment(ds):
     other = prepare(sbc.load_dataset(heavier, sbc.template_frame(heavier)))
     with pytest.raises(ValueError, match="load at its steps is not the template's plan"):
         rf.pad(template, other)
-    with pytest.raises(ValueError, match="pad covers the tip and collapse terms only"):
-        rf.pad(prepare(ds), prepare(ds))
+    import dataclasses
+
+    bundled = prepare(ds)
+    same, weights = rf.pad(bundled, bundled)  # its own template: every weight 1
+    assert weights["tip"].all() and weights["collapse"].all()
+    np.testing.assert_array_equal(same.tip["y"], bundled.tip["y"])
+    moved = dataclasses.replace(
+        bundled, profile={**bundled.profile, "y": bundled.profile["y"] + 1e-3}
+    )
+    with pytest.raises(ValueError, match="the profile term differs from the template's"):
+        rf.pad(bundled, moved)
