@@ -128,8 +128,8 @@ def test_weighted_collapse_bracket_is_the_root_moment(weighted):
     assert np.all(f_s > lo)  # every specimen's factor lies above its weighted held moment
 
 
-def test_weighted_logp_gradient_equals_finite_differences(weighted):
-    model = build_model(prepare(weighted), Settings(self_weight="data"))
+def _gradient_matches_finite_differences(model):
+    """Directional central differences of the compiled logp against its gradient."""
     point = _point(model, seed=4)
     logp, dlogp = model.compile_logp(), model.compile_dlogp()
     names = [v.name for v in model.value_vars]
@@ -152,6 +152,11 @@ def test_weighted_logp_gradient_equals_finite_differences(weighted):
         fd = (at(flat + h * u) - at(flat - h * u)) / (2 * h)
         # central difference: rounding eps |logp| / h ~ 1e-6 relative at |logp| ~ 1e4
         assert fd == pytest.approx(grad @ u, rel=1e-5, abs=1e-3)
+
+
+def test_weighted_logp_gradient_equals_finite_differences(weighted):
+    model = build_model(prepare(weighted), Settings(self_weight="data"))
+    _gradient_matches_finite_differences(model)
 
 
 def test_weighted_slope_term_equals_forward_with_weight(weighted):
@@ -284,27 +289,7 @@ def test_markers_beyond_the_hinge_are_capped_as_the_tip(profile):
 
 def test_weighted_logp_gradient_with_markers_equals_finite_differences(markers):
     model = build_model(prepare(_weigh(markers)), Settings(self_weight="data"))
-    point = _point(model, seed=4)
-    logp, dlogp = model.compile_logp(), model.compile_dlogp()
-    names = [v.name for v in model.value_vars]
-    sizes = [int(np.prod(point[n].shape)) for n in names]
-    flat = np.concatenate([np.ravel(point[n]) for n in names])
-    grad = dlogp(point)
-
-    def at(x):
-        out, k = {}, 0
-        for n, s in zip(names, sizes, strict=True):
-            out[n] = x[k : k + s].reshape(point[n].shape)
-            k += s
-        return logp(out)
-
-    rng = np.random.default_rng(0)
-    h = 1e-6
-    for _ in range(4):  # directional derivatives along random directions
-        u = rng.normal(size=flat.size)
-        u /= np.linalg.norm(u)
-        fd = (at(flat + h * u) - at(flat - h * u)) / (2 * h)
-        assert fd == pytest.approx(grad @ u, rel=1e-5, abs=1e-3)
+    _gradient_matches_finite_differences(model)
 
 
 @pytest.mark.parametrize("refit", [False, True])
