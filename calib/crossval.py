@@ -133,7 +133,7 @@ from .draws import (
 from .fit import calibrate, run_settings
 from .likelihood import interval_logp_np
 from .model import XI_CAP, Settings, prepare
-from .refit import Refitter, supported
+from .refit import Refitter, pad, supported
 
 __all__ = [
     "CV_DEFAULTS",
@@ -401,12 +401,18 @@ def _integrate_modulus(a, y, sigma, m, tau, bracket_fn, nodes, model=None):
     t = np.where(fixed, 1.0, tau_)
     ratio = -0.5 * ((u - m_) / t) ** 2 + x**2 + 0.5 * np.log(np.where(fixed, 1.0, sd / t) ** 2)
     log_w = np.log(wts / np.sqrt(np.pi)) + np.where(fixed, 0.0, ratio)
-    sig = sigma[..., None, None]
+    n = np.shape(y)[-1]
+    sig = sigma[..., None]
     if model is None:
-        mu = a[..., None, :] * np.exp(-u)[..., None]  # (..., nodes, n)
+        # sum_i (y_i - a_i e^-u)^2 = Syy - 2 e^-u Say + e^-2u Saa: the rows summed once,
+        # not at every node (exact algebra; the cancellation costs digits only below
+        # 1e-11 of sum y^2 / sigma^2, far under the score's Monte Carlo error)
+        e = np.exp(-u)
+        syy, say, saa = (y * y).sum(-1), (a * y).sum(-1)[..., None], (a * a).sum(-1)[..., None]
+        sq = np.maximum(syy - 2.0 * e * say + e * e * saa, 0.0)
     else:
-        mu = model(u)[0]
-    ll = (-0.5 * ((y - mu) / sig) ** 2 - np.log(sig) - 0.5 * np.log(2 * np.pi)).sum(-1)
+        sq = ((y - model(u)[0]) ** 2).sum(-1)
+    ll = -0.5 * sq / sig**2 - n * (np.log(sig) + 0.5 * np.log(2 * np.pi))
     tip = special.logsumexp(log_w + ll, axis=-1)
     if bracket_fn is None:
         return tip, tip
@@ -948,18 +954,30 @@ def _refit_scores(
     nodes: int,
     factor_nodes: int,
     refitter: Refitter | None = None,
+    data=None,
+    weights: dict | None = None,
 ) -> list[dict]:
     """One refit of :func:`compare_cv` and its held-out scores: one task on a cluster.
 
     With ``refitter`` (the run's compiled model of the whole data, :mod:`evertcal.calib.
     refit`) the fold is a data swap, weights 0 on ``held``'s specimens, and a sample;
-    without, a :func:`evertcal.calib.fit.calibrate` of ``train``. Returns per held-out
+    ``data`` and ``weights`` are then the whole data padded into the refitter's template
+    (:func:`evertcal.calib.refit.pad`), or None for the refitter's own data. Without a
+    refitter, a :func:`evertcal.calib.fit.calibrate` of ``train``. Returns per held-out
     specimen the fields of :func:`heldout_score` that the table uses, without the
     per-draw arrays (which would only travel back to be dropped).
     """
     if refitter is not None:
         held_specs = list(dict.fromkeys(held["specimen"].values.astype(str).tolist()))
-        tree = refitter.fit(leave_out=held_specs, draws=draws, tune=tune, chains=chains, seed=seed)
+        tree = refitter.fit(
+            data,
+            leave_out=held_specs,
+            weights=weights,
+            draws=draws,
+            tune=tune,
+            chains=chains,
+            seed=seed,
+        )
     else:
         tree = calibrate(
             train,
@@ -981,6 +999,27 @@ def _refit_path(settings: Settings, ds: xr.Dataset, sampler: str, dask_client) -
     if sampler != "nutpie":
         return f"sampler {sampler!r} (the refit path samples with nutpie)"
     return supported(prepare(ds), settings)
+
+
+def _padded(refitters, settings, ds, scheduler, workers, client) -> dict:
+    """Per run given a template's refitter: the data padded into it, and the weights."""
+    if not refitters:
+        return {}
+    if scheduler is not None or client is not None or (workers or 1) > 1:
+        raise ValueError("refitters are compiled models of this process; they cannot go to dask")
+    unknown = sorted(set(refitters) - set(settings))
+    if unknown:
+        raise ValueError(f"refitters: {unknown} are not among the runs {sorted(settings)}")
+    md = prepare(ds)
+    out = {}
+    for name, refitter in refitters.items():
+        if refitter.settings.to_dict() != settings[name].to_dict():
+            raise ValueError(
+                f"refitters[{name!r}] was compiled for other settings than the run's "
+                f"({refitter.settings.to_dict()} vs {settings[name].to_dict()})"
+            )
+        out[name] = pad(refitter.data, md)
+    return out
 
 
 def _table_fields(rows: list[dict]) -> list[dict]:
@@ -1014,6 +1053,7 @@ def compare_cv(
     scheduler: str | None = None,
     workers: int | None = None,
     client=None,
+    refitters: dict[str, Refitter] | None = None,
 ) -> dict:
     """Exact grouped cross-validation of two runs (or settings) by refitting each fold.
 
@@ -1044,6 +1084,13 @@ def compare_cv(
         ``workers=1``, one after the other in this process. Each refit's seed is
         ``seed + k`` for fold k wherever it runs, and the results are gathered in fold
         order, so the table is the same.
+    refitters : dict, optional
+        Per run name, a compiled :class:`~evertcal.calib.refit.Refitter` of a *template*
+        of this experiment (its sweeps held at least as long as the data's, the same
+        settings), which the data are padded into (:func:`evertcal.calib.refit.pad`), so
+        that many datasets of one experiment share one compilation (the power study).
+        Raises ValueError when a refitter's settings are not its run's, or the data do
+        not fit its template. In this process only.
 
     Returns
     -------
@@ -1088,20 +1135,26 @@ def compare_cv(
     }
     jobs = [(k, name) for k in range(len(folds)) for name in names]
     items = [(*splits[k], settings[name], seed + k) for k, name in jobs]
+    padded = _padded(refitters, settings, ds, scheduler, workers, client)
     with connect(scheduler, workers, client) as dask_client:
         # one compiled model per run, every fold a data swap (calib/refit.py), where it can
         paths = {name: _refit_path(settings[name], ds, sampler, dask_client) for name in names}
         if dask_client is None:
-            scores, refitters = [], {}
+            scores, own = [], dict(refitters or {})
             for (k, name), item in zip(jobs, items, strict=True):
                 if progress is not None:
                     progress(
                         f"fold {k + 1}/{len(folds)}: refitting {name} without "
                         f"{len(folds[k])} specimen(s)"
                     )
-                if paths[name] is None and name not in refitters:  # compiled at its first fit
-                    refitters[name] = Refitter(ds, settings[name])
-                scores.append(_refit_scores(*item, refitter=refitters.get(name), **fit_kw))
+                if paths[name] is None and name not in own:  # compiled at its first fit
+                    own[name] = Refitter(ds, settings[name])
+                data, weights = padded.get(name, (None, None))
+                scores.append(
+                    _refit_scores(
+                        *item, refitter=own.get(name), data=data, weights=weights, **fit_kw
+                    )
+                )
         else:
 
             def finished(i, _res, done, total):
@@ -1145,7 +1198,12 @@ def compare_cv(
         "chains": chains,
         "sampler": sampler,
         # per run: "refit" (one compiled model, calib/refit.py) or why each fold compiled
-        "path": {k: "refit" if v is None else f"calibrate: {v}" for k, v in paths.items()},
+        "path": {
+            k: ("refit" + (" (padded into a template)" if k in padded else ""))
+            if v is None
+            else f"calibrate: {v}"
+            for k, v in paths.items()
+        },
     }
     result["settings"] = {k: s.to_dict() for k, s in settings.items()}
     return result

@@ -38,12 +38,23 @@ scored as new tubes of their group after a refit without them), with the same
 two-standard-error rule on the total and per everted group; the two full fits
 and their PSIS-LOO are then not made. K refits per law and dataset.
 
+Every dataset of a study shares one experiment (the design's specimens, sweeps and
+step plans; only where each sweep ends moves), so the refits of all of them go
+through one compiled model per law and process (:mod:`evertcal.calib.refit`). Its
+*template* (:func:`template_frame`) holds each sweep as long as the longest of that
+sweep over the study's datasets of both laws, every replication counted, and each
+dataset is padded into it (its later steps at weight 0, which leaves the log-density
+that of the dataset's own model). A dataset the template does not hold (none, by
+construction) would be refitted the slow way, compiling its own models, and its
+result would say so.
+
 Replications are saved as in :mod:`.study` (one JSON file each, atomically;
 a rerun resumes).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import time
 import traceback
@@ -51,13 +62,24 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from ..datasets import load
 from ..datasets.worlds import DESIGNS, World, generate
 from ..jsonout import dumps
 from .model import COLLAPSE_LAWS, Settings
 
-__all__ = ["VERDICTS", "PowerConfig", "pending", "replicate", "result_path", "run", "summarize"]
+__all__ = [
+    "VERDICTS",
+    "PowerConfig",
+    "dataset_frame",
+    "pending",
+    "replicate",
+    "result_path",
+    "run",
+    "summarize",
+    "template_frame",
+]
 
 VERDICTS = ("right", "wrong", "undecided")
 
@@ -104,10 +126,56 @@ def verdict(true_law: str, better: str | None, decisive: bool) -> str:
     return "right" if better == true_law else "wrong"
 
 
-def replicate(law: str, rep: int, config: PowerConfig) -> dict:
+def dataset_frame(law: str, rep: int, config: PowerConfig) -> pd.DataFrame:
+    """The table of replication ``rep`` under ``law`` (seeded by (seed, rep, law))."""
+    world = World(everted_law=law, design=config.design, n_specimens=config.n_specimens)
+    return generate(world, seed=(config.seed, rep, COLLAPSE_LAWS.index(law)))[0]
+
+
+def template_frame(config: PowerConfig, progress=None) -> pd.DataFrame:
+    """The refit template of a study: each sweep as long as its longest over the datasets.
+
+    Every replication of ``config`` under both laws is drawn (the same tables the
+    replications draw), and each specimen's longest sweep is kept, collapsed row
+    included: the template then holds every dataset of the study (module docstring).
+    """
+    longest: dict[str, pd.DataFrame] = {}
+    n = config.reps * len(COLLAPSE_LAWS)
+    for i, (law, rep) in enumerate((a, r) for a in COLLAPSE_LAWS for r in range(config.reps)):
+        if progress is not None and i % 20 == 0:
+            progress(f"sizing the refit template: dataset {i + 1}/{n}")
+        for name, rows in dataset_frame(law, rep, config).groupby("specimen", sort=False):
+            if name not in longest or len(rows) > len(longest[name]):
+                longest[name] = rows
+    return pd.concat(list(longest.values()), ignore_index=True)
+
+
+_REFITTERS: dict = {}
+
+
+def _refitters(template: pd.DataFrame) -> dict:
+    """The compiled model of ``template`` per law, built once per process and template."""
+    from .refit import Refitter
+
+    key = hashlib.sha256(pd.util.hash_pandas_object(template, index=False).values).hexdigest()
+    if key not in _REFITTERS:
+        _REFITTERS.clear()  # one study at a time: the last template's models are done
+        ds = load(template)
+        _REFITTERS[key] = {
+            name: Refitter(ds, Settings(collapse_law=name)) for name in COLLAPSE_LAWS
+        }
+    return _REFITTERS[key]
+
+
+def replicate(
+    law: str, rep: int, config: PowerConfig, template: pd.DataFrame | None = None
+) -> dict:
     """One dataset from the world with ``law``, fitted under both laws and compared.
 
-    Returns a JSON-able dict, or ``{"law", "rep", "error"}`` if anything failed.
+    ``template`` (:func:`template_frame`) sends the grouped refits of ``config.cv``
+    through one compiled model per law and process; without it each dataset's folds
+    compile their own. Returns a JSON-able dict, or ``{"law", "rep", "error"}`` if
+    anything failed.
     """
     from .comparison import compare_by_group
     from .crossval import cv_recommendation
@@ -115,12 +183,11 @@ def replicate(law: str, rep: int, config: PowerConfig) -> dict:
 
     t0 = time.perf_counter()
     try:
-        world = World(everted_law=law, design=config.design, n_specimens=config.n_specimens)
-        frame, _ = generate(world, seed=(config.seed, rep, COLLAPSE_LAWS.index(law)))
+        frame = dataset_frame(law, rep, config)
         ds = load(frame)
         fit_seed = int(np.random.default_rng([config.seed, rep, 13]).integers(2**31 - 1))
         if config.cv != "loo":
-            return _by_refits(law, rep, config, ds, fit_seed, len(frame), t0)
+            return _by_refits(law, rep, config, ds, fit_seed, len(frame), t0, template)
         runs = {
             name: calibrate(
                 ds,
@@ -176,20 +243,20 @@ def replicate(law: str, rep: int, config: PowerConfig) -> dict:
         }
 
 
-def _by_refits(law, rep, config, ds, fit_seed, n_rows, t0) -> dict:
+def _by_refits(law, rep, config, ds, fit_seed, n_rows, t0, template=None) -> dict:
     """One replication compared by exact grouped refits (:func:`.crossval.compare_cv`)."""
     from .crossval import compare_cv
 
     settings = {name: Settings(collapse_law=name) for name in COLLAPSE_LAWS}
-    table = compare_cv(
-        settings,
-        ds,
-        cv=config.cv,
-        draws=config.draws,
-        tune=config.tune,
-        chains=config.chains,
-        seed=fit_seed,
-    )
+    kw = {"cv": config.cv, "draws": config.draws, "tune": config.tune, "chains": config.chains}
+    refitters, note = (_refitters(template) if template is not None else None), None
+    try:
+        table = compare_cv(settings, ds, seed=fit_seed, refitters=refitters, **kw)
+    except ValueError as err:
+        if refitters is None or not str(err).startswith("pad:"):
+            raise
+        note = f"not in the template ({err}); compiled its own models"
+        table = compare_cv(settings, ds, seed=fit_seed, **kw)
     total = table.get("differing") or table["total"]  # the tubes the laws treat apart
     lean = COLLAPSE_LAWS[0] if total["diff"] > 0 else COLLAPSE_LAWS[1]
     groups = {
@@ -214,6 +281,8 @@ def _by_refits(law, rep, config, ds, fit_seed, n_rows, t0) -> dict:
         "groups": groups,
         "loo_reliable": None,  # not asked: the refits are the comparison
         "n_folds": table["n_folds"],
+        "refit_path": table["refits"]["path"],
+        **({"template_note": note} if note else {}),
         "n_rows": n_rows,
         "wall_s": time.perf_counter() - t0,
     }
@@ -265,6 +334,8 @@ def run(
     t0 = time.perf_counter()
     todo = pending(out, config, laws)
     done, failed = [], []
+    # one compiled model per law and process serves every dataset (module docstring)
+    extra = (template_frame(config, progress),) if config.cv != "loo" and todo else ()
 
     def finish(res):
         (failed if "error" in res else done).append(res)
@@ -285,7 +356,7 @@ def run(
 
     run_tasks(
         replicate,
-        [(law, rep, config) for law, rep in todo],
+        [(law, rep, config, *extra) for law, rep in todo],
         scheduler=scheduler,
         workers=workers,
         client=client,

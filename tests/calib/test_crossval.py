@@ -436,3 +436,32 @@ def test_loo_reliability_flags_pareto_k_and_recommends_refitting(hand_run):
 def test_loo_reliability_refuses_a_run_without_the_log_likelihood(hand_run):
     with pytest.raises(ValueError, match="no log-likelihood 'collapse'"):
         cv.loo_reliability(hand_run())
+
+
+def test_the_summed_rows_match_the_rowwise_log_likelihood_even_on_exact_data():
+    """_integrate_modulus sums the rows once (Syy - 2 e^-u Say + e^-2u Saa); the reference
+    is the row-by-row sum of log Normal densities at the same nodes, here on data that
+    the model reproduces exactly at one modulus (the case where the cancellation is worst)
+    and with a small noise scale."""
+    rng = np.random.default_rng(5)
+    a = rng.uniform(1e-3, 5e-2, size=(3, 7))  # deflections at E = 1, 3 draws, 7 rows
+    y = a[0] / 1.0e3  # draw 0's tube at E = 1000 fits exactly
+    sigma, m, tau = np.array([1e-5, 2e-3, 1e-4]), np.full(3, np.log(1e3)), np.full(3, 0.1)
+    got, alone = cv._integrate_modulus(a, y, sigma, m, tau, None, 16)
+    # the reference: the same adaptive nodes, each row's density summed explicitly
+    x, wts = np.polynomial.hermite.hermgauss(16)
+    c, v = cv._gauss_newton_centre(a, y, sigma, m, tau)
+    sd = np.sqrt(v)[:, None]
+    u = c[:, None] + np.sqrt(2.0) * sd * x
+    log_w = (
+        np.log(wts / np.sqrt(np.pi))
+        - 0.5 * ((u - m[:, None]) / tau[:, None]) ** 2
+        + x**2
+        + np.log(sd / tau[:, None])
+    )
+    mu = a[:, None, :] * np.exp(-u)[..., None]
+    s = sigma[:, None, None]
+    ll = (-0.5 * ((y - mu) / s) ** 2 - np.log(s) - 0.5 * np.log(2 * np.pi)).sum(-1)
+    want = special.logsumexp(log_w + ll, axis=-1)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+    np.testing.assert_array_equal(got, alone)  # no bracket: the joint is the tip alone

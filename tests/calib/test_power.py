@@ -130,6 +130,7 @@ def test_a_replication_by_grouped_refits_takes_the_verdict_of_the_refits(monkeyp
         straight = {"diff": 0.1, "se": 1.0, "better": "load", "decisive": False}
         return {
             "n_folds": 3,
+            "refits": {"path": {"load": "refit", "displacement": "refit"}},
             "total": {"diff": -0.5, "se": 2.0, "better": "displacement", "decisive": False},
             # the verdict is over the tubes the two laws treat apart
             "differing": {"diff": -5.0, "se": 2.0, "better": "displacement", "decisive": True},
@@ -167,3 +168,83 @@ def test_results_saved_before_the_choice_of_comparison_count_as_psis_loo(tmp_pat
     assert power.pending(tmp_path, config) == [("displacement", 0)]
     with pytest.raises(ValueError, match="is from another study"):
         power.pending(tmp_path, power.PowerConfig(reps=1, cv="kfold:5"))
+
+
+def test_the_template_holds_every_dataset_of_the_study():
+    from evertcal.calib.model import prepare
+    from evertcal.calib.refit import pad
+    from evertcal.datasets import load
+
+    config = power.PowerConfig(reps=2, n_specimens=1, cv="kfold:2")
+    template = power.template_frame(config)
+    frames = [
+        power.dataset_frame(law, r, config) for law in ("load", "displacement") for r in (0, 1)
+    ]
+    for name, rows in template.groupby("specimen"):
+        assert len(rows) == max(int((f["specimen"] == name).sum()) for f in frames)
+    md = prepare(load(template))
+    lengths = set()
+    for f in frames:
+        _, weights = pad(md, prepare(load(f)))
+        assert weights["tip"].sum() == f["tip_deflection_m"].notna().sum()
+        lengths.add(int(weights["tip"].sum()))
+    assert len(lengths) > 1  # the datasets differ in where their sweeps end
+
+
+def _cv_table(diff):
+    row = {"diff": diff, "se": 1.0, "better": "load" if diff > 0 else "displacement"}
+    return {
+        "n_folds": 2,
+        "refits": {"path": {"load": "refit (padded into a template)"}},
+        "total": {**row, "decisive": True},
+        "differing": {**row, "decisive": True},
+        "by_group": [],
+    }
+
+
+def test_replications_share_the_template_models_and_fall_back_past_them(monkeypatch):
+    from evertcal.calib import crossval
+
+    calls = []
+
+    def fake_cv(settings, ds, **kw):
+        calls.append(kw.get("refitters"))
+        if calls[-1] == "too short":
+            raise ValueError("pad: sweep 'x' holds 9 steps, the template's plan 8")
+        return _cv_table(5.0)
+
+    monkeypatch.setattr(crossval, "compare_cv", fake_cv)
+    monkeypatch.setattr(power, "_refitters", lambda template: template)  # the models, faked
+    config = power.PowerConfig(reps=1, n_specimens=1, cv="kfold:2")
+    res = power.replicate("load", 0, config, "the models")
+    assert calls == ["the models"] and "template_note" not in res
+    assert res["refit_path"] == {"load": "refit (padded into a template)"}
+    calls.clear()
+    res = power.replicate("load", 0, config, "too short")
+    assert "error" not in res, res.get("traceback")
+    assert calls == ["too short", None]  # refitted with its own models
+    assert res["template_note"].startswith("not in the template (pad: sweep 'x'")
+    assert res["verdict"] == "right"
+
+    def other_error(settings, ds, **kw):
+        raise ValueError("kfold:2 needs at least 2 scored specimens")
+
+    monkeypatch.setattr(crossval, "compare_cv", other_error)
+    res = power.replicate("load", 0, config, "the models")
+    assert res["error"] == "ValueError: kfold:2 needs at least 2 scored specimens"
+
+
+def test_a_refit_study_sizes_one_template_and_gives_it_to_every_replication(tmp_path, monkeypatch):
+    given = []
+
+    def fake(law, rep, config, template=None):
+        given.append(template)
+        return _fake(law, rep, config, "right", law)
+
+    monkeypatch.setattr(power, "replicate", fake)
+    monkeypatch.setattr(power, "template_frame", lambda config, progress=None: "T")
+    power.run(power.PowerConfig(reps=2, cv="kfold:2"), out=tmp_path)
+    assert given == ["T"] * 4
+    given.clear()
+    power.run(power.PowerConfig(reps=1, cv="loo"), out=tmp_path / "loo")
+    assert given == [None, None]  # PSIS-LOO of two full fits: no template
