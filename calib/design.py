@@ -41,7 +41,7 @@ from .design_core import (
 from .draws import check_group, posterior
 from .fit import run_settings
 
-__all__ = ["DEFAULTS", "GOALS", "design", "evaluate", "utility"]
+__all__ = ["DEFAULTS", "GOALS", "design", "evaluate", "unsupported", "utility"]
 
 DEFAULTS = {"n_sim": 100, "max_draws": 800, "seed": 0}
 """Outcomes simulated per run and candidate, draws used per run, seed."""
@@ -69,6 +69,45 @@ def _check_runs(runs) -> list:
         if shas[0] != shas[1]:
             raise ValueError(f"the two runs were fitted to different data: {shas}")
     return list(runs)
+
+
+def unsupported(run, candidates) -> str | None:
+    """Why the design cannot simulate and score ``candidates`` under ``run`` (None: it can).
+
+    The design's tube (:mod:`evertcal.calib.design_core`) is the plain model: weightless,
+    at exact conditions, without a discrepancy term, and a straight tube under the
+    scaled wrinkling law. A run fitted with another option would have its candidates
+    scored as if that option were off, so such runs are refused rather than answered
+    wrongly.
+    """
+    s = run_settings(run)
+    if s.self_weight != "off":
+        return (
+            f"self_weight={s.self_weight!r}: the design's tube is simulated and scored "
+            "weightless (its deflection from the sagging tube and its root moment "
+            "Q L + w L^2 / 2 are not in the design yet)"
+        )
+    if s.discrepancy != "none":
+        return f"discrepancy={s.discrepancy!r}: the design's tube has no discrepancy term"
+    accurate = [w for w in ("pressure", "radius") if getattr(s, f"{w}_accuracy") > 0]
+    if "evertcal_data" in run.children and not accurate:  # or a data column gives one
+        data = run["evertcal_data"]
+        for w in ("pressure", "radius"):
+            col = data.get(f"{w}_accuracy")
+            if col is not None and bool((np.nan_to_num(col.values) > 0).any()):
+                accurate.append(w)
+    if accurate:
+        return (
+            f"errors in variables ({' and '.join(accurate)} accuracy > 0): the design's tube "
+            "is scored at exact conditions"
+        )
+    straight = sorted({c.construction for c in candidates} & {"straight"})
+    if straight and s.straight_near_hinge != "scaled":
+        return (
+            f"straight_near_hinge={s.straight_near_hinge!r}: the design's straight tubes "
+            "follow the scaled wrinkling law (an everted candidate would be fine)"
+        )
+    return None
 
 
 def _check_target(goal, target, runs, candidates) -> dict:
@@ -173,6 +212,10 @@ def evaluate(
         )
     if not candidates or not all(isinstance(c, Candidate) for c in candidates):
         raise ValueError("candidates must be a non-empty list of Candidate")
+    for run in runs:
+        reason = unsupported(run, candidates)
+        if reason:
+            raise ValueError(f"the design cannot use this run: {reason}")
     for c in candidates:
         for run in runs:
             check_group(run, c.material, c.construction)

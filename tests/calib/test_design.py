@@ -3,13 +3,15 @@
 Nothing here samples: runs are made by hand (:mod:`evertcal.testing`).
 """
 
+import json
+
 import numpy as np
 import pytest
 import xarray as xr
 from scipy import integrate, special, stats
 
 from evertcal.calib import design_core as dc
-from evertcal.calib.design import design, evaluate
+from evertcal.calib.design import design, evaluate, unsupported
 from evertcal.calib.design_candidates import (
     REACH,
     default_candidates_path,
@@ -547,3 +549,40 @@ def test_khat_counts_the_other_laws_evidence_and_an_unfittable_k():
     d.goal = "modulus"
     d.__dict__.pop("_psis", None)
     assert d.khat([0])[1] == 0.0
+
+
+@pytest.mark.parametrize(
+    ("change", "construction", "match"),
+    [
+        (
+            {"self_weight": "data"},
+            "everted",
+            r"self_weight='data': the design's tube is .* weightless",
+        ),
+        ({"discrepancy": "hsgp"}, "everted", "discrepancy='hsgp'"),
+        ({"pressure_accuracy": 345.0}, "everted", r"errors in variables \(pressure accuracy"),
+        ({"radius_accuracy": 1e-4}, "everted", r"errors in variables \(radius accuracy"),
+        ({"straight_near_hinge": "hinge"}, "straight", "straight_near_hinge='hinge'"),
+        ({"straight_near_hinge": "elastica"}, "straight", "straight_near_hinge='elastica'"),
+    ],
+)
+def test_runs_with_physics_the_design_tube_lacks_are_refused(change, construction, match):
+    """Their candidates would be simulated and scored as the plain model: wrong, silently."""
+    runs = pair(30)
+    settings = {**json.loads(runs[1].attrs["settings"]), **change}
+    runs[1].attrs["settings"] = json.dumps(settings)
+    cands = parse_candidates(block(construction=construction))
+    with pytest.raises(ValueError, match="the design cannot use this run: " + match):
+        evaluate(runs, cands, n_sim=10)
+
+
+def test_a_hinge_run_still_designs_everted_tubes_and_data_accuracy_is_read():
+    runs = pair(30)
+    settings = {**json.loads(runs[1].attrs["settings"]), "straight_near_hinge": "hinge"}
+    runs[1].attrs["settings"] = json.dumps(settings)
+    assert unsupported(runs[1], parse_candidates(block())) is None
+    data = runs[0]["evertcal_data"].to_dataset()
+    data["pressure_accuracy"] = ("obs", np.full(data.sizes["obs"], 345.0))
+    data["pressure_accuracy"].attrs["units"] = "Pa"
+    runs[0]["evertcal_data"] = xr.DataTree(data)
+    assert "pressure accuracy" in unsupported(runs[0], parse_candidates(block()))
