@@ -379,11 +379,18 @@ def run(
     return summary
 
 
+def _binomial_ci(k: int, n: int) -> list[float]:
+    from .study import _binomial_ci as ci
+
+    return ci(k, n)
+
+
 def summarize(results: list[dict], config: PowerConfig | None = None, laws=COLLAPSE_LAWS) -> dict:
     """Per true law: the fraction of datasets with each verdict, in total and per group.
 
     Returns ``{"design", "config", "rows": [...], "decisive": ...}`` with one row per
     law: ``n``, ``right``/``wrong``/``undecided`` fractions of the total verdict,
+    ``ci`` (per verdict, the Clopper-Pearson 95 % interval of its rate),
     ``leaning_right`` (the fraction whose difference favoured the true law, decisive
     or not), ``loo_unreliable`` (fraction of datasets whose PSIS-LOO had Pareto k above
     ArviZ's threshold) and ``groups`` (the same fractions per everted group).
@@ -402,11 +409,14 @@ def summarize(results: list[dict], config: PowerConfig | None = None, laws=COLLA
         for g in sorted({g for r in mine for g in r["groups"]}):
             vals = [r["groups"][g]["verdict"] for r in mine if g in r["groups"]]
             groups[g] = {"n": len(vals), **fractions(vals, len(vals))}
+        verdicts = [r["verdict"] for r in mine]
         rows.append(
             {
                 "law": law,
                 "n": n,
-                **fractions([r["verdict"] for r in mine]),
+                **fractions(verdicts),
+                # Clopper-Pearson 95 % interval of each rate
+                "ci": {v: _binomial_ci(sum(x == v for x in verdicts), n) for v in VERDICTS},
                 "leaning_right": sum(r["leaning"] == law for r in mine) / n,
                 # None where the refits were the comparison and PSIS-LOO was not asked
                 "loo_unreliable": (

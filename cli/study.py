@@ -200,9 +200,18 @@ def power_table(result: dict) -> str:
             f"{g}: {v['right']:.2f}/{v['wrong']:.2f}/{v['undecided']:.2f}"
             for g, v in r["groups"].items()
         )
+        rates = " | ".join(_rate(r, v) for v in ("right", "wrong", "undecided"))
         lines.append(
-            f"| {r['law']} | {r['n']} | {r['right']:.2f} | {r['wrong']:.2f} | "
-            f"{r['undecided']:.2f} | {r['leaning_right']:.2f} | {_fraction(r['loo_unreliable'])} | "
-            f"{groups} |"
+            f"| {r['law']} | {r['n']} | {rates} | {r['leaning_right']:.2f} | "
+            f"{_fraction(r['loo_unreliable'])} | {groups} |"
         )
+    if any("ci" in r for r in result["rows"]):
+        lines += ["", "In brackets: Clopper-Pearson 95 % intervals of each rate."]
     return "\n".join(lines)
+
+
+def _rate(row: dict, verdict: str) -> str:
+    if "ci" not in row:  # a summary written before the intervals were
+        return f"{row[verdict]:.2f}"
+    lo, hi = row["ci"][verdict]
+    return f"{row[verdict]:.2f} [{lo:.2f}, {hi:.2f}]"

@@ -81,6 +81,16 @@ def test_the_summary_gives_the_fraction_of_each_verdict_per_true_law():
         "undecided": 0.5,
     }
     assert rows["displacement"]["right"] == 1.0 and rows["displacement"]["n"] == 1
+    # Clopper-Pearson for 1 of 4, from its definition: P(X >= 1 | lo) = 0.025, closed
+    # form 1 - 0.975^(1/4), and P(X <= 1 | hi) = (1 - p)^4 + 4 p (1 - p)^3 = 0.025
+    from scipy.optimize import brentq
+
+    lo, hi = load["ci"]["right"]
+    assert lo == pytest.approx(1 - 0.975**0.25, rel=1e-9)
+    want = brentq(lambda p: (1 - p) ** 4 + 4 * p * (1 - p) ** 3 - 0.025, 0.01, 0.99, xtol=1e-14)
+    assert hi == pytest.approx(want, rel=1e-9)
+    # 1 of 1: the lower end solves p^1 = 0.025, the upper is 1
+    assert rows["displacement"]["ci"]["right"] == pytest.approx([0.025, 1.0], rel=1e-9)
 
 
 def test_a_power_study_resumes_and_keeps_failures_out(tmp_path, monkeypatch):

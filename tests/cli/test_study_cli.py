@@ -116,8 +116,13 @@ def test_power_runs_both_laws_at_the_chosen_design(tmp_path, monkeypatch, capsys
         (law, r, "high-pressure") for law in ("displacement", "load") for r in (0, 1)
     ]
     out = capsys.readouterr().out
-    assert "| load | 2 | 1.00 | 0.00 | 0.00 | 1.00 | 1.00 |" in out
-    assert "| displacement | 2 | 0.00 | 1.00 | 0.00 | 0.00 | 1.00 |" in out
+    # each rate with its Clopper-Pearson interval: 2 of 2 is [0.025^(1/2), 1]
+    assert (
+        "| load | 2 | 1.00 [0.16, 1.00] | 0.00 [0.00, 0.84] | 0.00 [0.00, 0.84] | 1.00 | 1.00 |"
+        in out
+    )
+    row = "| displacement | 2 | 0.00 [0.00, 0.84] | 1.00 [0.16, 1.00] | 0.00 [0.00, 0.84] |"
+    assert row + " 0.00 | 1.00 |" in out
     assert json.loads((tmp_path / "high-pressure" / "summary.json").read_text())["rows"]
 
 
@@ -138,8 +143,8 @@ def test_bad_flags_are_refused_by_the_parser(argv, capsys):
 def test_power_by_grouped_refits_says_psis_loo_was_not_asked(tmp_path, monkeypatch, capsys):
     seen = []
 
-    def fake(law, rep, config):
-        seen.append(config.cv)
+    def fake(law, rep, config, template=None):
+        seen.append((config.cv, template))
         return {
             "law": law,
             "rep": rep,
@@ -156,14 +161,13 @@ def test_power_by_grouped_refits_says_psis_loo_was_not_asked(tmp_path, monkeypat
         }
 
     monkeypatch.setattr(power, "replicate", fake)
+    monkeypatch.setattr(power, "template_frame", lambda config, progress=None: "the template")
     argv = ["study", "power", "--cv", "kfold:3", "--reps", "1", "--out", str(tmp_path)]
     assert cli.main(argv) == 0
-    assert seen == ["kfold:3", "kfold:3"]
+    assert seen == [("kfold:3", "the template")] * 2
     out = capsys.readouterr().out
-    assert (
-        "grouped refits, kfold:3" in out
-        and "| load | 1 | 1.00 | 0.00 | 0.00 | 1.00 | not asked |" in out
-    )
+    assert "grouped refits, kfold:3" in out and "| load | 1 | 1.00 [0.03, 1.00] |" in out
+    assert "| 1.00 | not asked |" in out
     with pytest.raises(SystemExit) as exc:
         cli.main(["study", "power", "--cv", "auto", "--out", str(tmp_path)])
     assert exc.value.code == 2 and "cv must be 'loo'" in capsys.readouterr().err
