@@ -90,12 +90,12 @@ class PowerConfig:
 
     reps: int = 50
     seed: int = 0
-    draws: int = 500
-    tune: int = 1000
+    draws: int = 250
+    tune: int = 500
     chains: int = 2
     n_specimens: int = 3
     design: str = "seed"
-    cv: str = "loo"
+    cv: str = "kfold:5"  # PSIS-LOO ("loo") is unreliable on almost every dataset here
 
     def __post_init__(self):
         for name in ("reps", "draws", "chains", "n_specimens"):

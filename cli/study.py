@@ -51,9 +51,10 @@ def register(sub) -> None:
     )
     w.add_argument(
         "--cv",
-        default="loo",
-        help="the comparison: 'loo' (PSIS-LOO of the two full fits, default), or exact "
-        "grouped refits 'kfold:K' or 'specimen' (K or one refit per specimen, per law)",
+        default="kfold:5",
+        help="the comparison: exact grouped refits 'kfold:K' (default kfold:5) or "
+        "'specimen' (K or one refit per specimen, per law), or 'loo' (PSIS-LOO of the two "
+        "full fits, unreliable on most of these datasets: Pareto k above the threshold)",
     )
     _common(w, "out/study/power")
     w.set_defaults(func=_cmd_power)

@@ -103,7 +103,7 @@ def test_a_power_study_resumes_and_keeps_failures_out(tmp_path, monkeypatch):
         return _fake(law, rep, config, "right", law)
 
     monkeypatch.setattr(power, "replicate", fake)
-    config = power.PowerConfig(reps=2, design="long")
+    config = power.PowerConfig(reps=2, design="long", cv="loo")
     lines = []
     first = power.run(config, out=tmp_path, progress=lines.append)
     assert first["ran"] == 3 and first["failed"][0]["rep"] == 1
@@ -116,12 +116,12 @@ def test_a_power_study_resumes_and_keeps_failures_out(tmp_path, monkeypatch):
     second = power.run(config, out=tmp_path)
     assert calls == [("displacement", 1)] and second["n_results"] == 4
     with pytest.raises(ValueError, match="is from another study"):
-        power.run(power.PowerConfig(reps=2, design="long", draws=9), out=tmp_path)
+        power.run(power.PowerConfig(reps=2, design="long", draws=9, cv="loo"), out=tmp_path)
 
 
 @pytest.mark.slow
 def test_one_power_replication_fits_both_laws_and_compares_them():
-    config = power.PowerConfig(reps=1, draws=150, tune=250, n_specimens=1)
+    config = power.PowerConfig(reps=1, draws=150, tune=250, n_specimens=1, cv="loo")
     res = power.replicate("displacement", 0, config)
     assert "error" not in res, res.get("traceback")
     assert res["verdict"] in power.VERDICTS and res["best"] in ("load", "displacement")
@@ -169,7 +169,7 @@ def test_a_replication_by_grouped_refits_takes_the_verdict_of_the_refits(monkeyp
 
 
 def test_results_saved_before_the_choice_of_comparison_count_as_psis_loo(tmp_path):
-    config = power.PowerConfig(reps=1)
+    config = power.PowerConfig(reps=1, cv="loo")
     old = _fake("load", 0, config, "right", "load")
     old["config"].pop("cv")  # as written before PowerConfig had a cv
     path = power.result_path(tmp_path, config, "load", 0)

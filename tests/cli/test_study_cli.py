@@ -108,9 +108,8 @@ def test_power_runs_both_laws_at_the_chosen_design(tmp_path, monkeypatch, capsys
         }
 
     monkeypatch.setattr(power, "replicate", fake)
-    code = cli.main(
-        ["study", "power", "--design", "high-pressure", "--reps", "2", "--out", str(tmp_path)]
-    )
+    argv = ["study", "power", "--design", "high-pressure", "--reps", "2", "--cv", "loo"]
+    code = cli.main([*argv, "--out", str(tmp_path)])
     assert code == 0
     assert sorted(calls) == [
         (law, r, "high-pressure") for law in ("displacement", "load") for r in (0, 1)
