@@ -82,6 +82,7 @@ import numpy as np
 
 from ..calib.fit import NUTPIE_OPTIONS
 from ..calib.model import Settings, build_model, prepare
+from ..sampling import TUNE as CALIBRATE_TUNE
 
 __all__ = [
     "ESS_PARAMETERS",
@@ -113,7 +114,7 @@ TUNE = 500
 NAIVE_DRAWS = 20
 
 FULL = {
-    "stages": {"chains": 4, "draws": 1000, "tune": 1000},  # `evertcal calibrate`'s defaults
+    "stages": {"chains": 4, "draws": 1000, "tune": CALIBRATE_TUNE},  # `evertcal calibrate`'s
     "fast_nutpie": {"chains": 4, "draws": 1000, "tune": TUNE},
     "fast_pymc": {"chains": 4, "draws": 1000, "tune": TUNE},
     "naive": {"chains": 1, "draws": NAIVE_DRAWS, "tune": 0},

@@ -38,6 +38,7 @@ import numpy as np
 import xarray as xr
 
 from ..atomic import atomic_path
+from ..sampling import TUNE
 from . import approx
 from .model import ModelData, Settings, build_model, prepare
 from .physics import record as physics_record
@@ -142,7 +143,7 @@ def calibrate(
     settings: Settings | None = None,
     *,
     draws: int = 1000,
-    tune: int = 1000,
+    tune: int = TUNE,
     chains: int = 4,
     seed: int = 0,
     sampler: str = "nutpie",

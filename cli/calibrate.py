@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from ..jsonout import dumps
+from ..sampling import TUNE
 from .args import (
     COLLAPSE_LAWS,
     CURVATURE_LAWS,
@@ -65,7 +66,12 @@ def register(sub) -> None:
         "calibration (Ctrl-C) writes nothing and leaves an existing file untouched",
     )
     p.add_argument("--draws", type=int, default=1000)
-    p.add_argument("--tune", type=int, default=1000)
+    p.add_argument(
+        "--tune",
+        type=int,
+        default=TUNE,
+        help=f"warm-up steps per chain (default {TUNE}, measured: evertcal.sampling.TUNE)",
+    )
     p.add_argument("--chains", type=int, default=4)
     add_seed(p)
     add_choice(

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from ..jsonout import write as write_json
+from ..sampling import TUNE
 from .calibrate import cv_lines, print_summary
 
 CV = "kfold:5"
@@ -61,7 +62,7 @@ def _cmd_demo(args) -> int:
     # (Laplace, ADVI) misjudge the collapse scatter and P(collapse) near the collapse load
     # by 0.1-0.3; two nutpie chains with full warm-up were within 0.05 sd of the reference
     # at about 60 % of the default run's time (300 warm-up steps left nutpie unadapted).
-    draws, tune, chains = (1000, 1000, 2) if args.fast else (1000, 1000, 4)
+    draws, tune, chains = (1000, TUNE, 2) if args.fast else (1000, TUNE, 4)
     runs = {}
     for law in COLLAPSE_LAWS:
         stage(2, f"calibrating under the {law} collapse law ({chains} chains x {draws} draws)")

@@ -8,6 +8,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from .html import table
 from .report_common import fmt_mean
+from .sections_diagnostics import STUDY_SECTION
 from .seed_validation import seed_validation_rows
 
 __all__ = ["provenance_section", "validation_section"]
@@ -87,7 +88,9 @@ def consistency_table(ds=None) -> str:
         f"means decide little: the variance ratio {c['variance_ratio']:.1f} has a one-sided "
         f"p-value of {c['p_value']:.2f} under F(2, 2), which needs about 19 for 5 %. Neither law "
         "is settled by the seed's tubes; the collapse-law comparison of this report weighs the "
-        "data."
+        "data. How often such a comparison names the true law decisively, over 50 synthetic "
+        "datasets per law at the seed's design and at one with a load sweep at 0.508 m added, "
+        f"is in the README's section &ldquo;{STUDY_SECTION}&rdquo; (evertcal study power)."
         + (
             " These are the bundled synthetic data, whose generator encodes the seed's claim "
             "(a displacement law) for this group: a verdict on them shows what the comparison "

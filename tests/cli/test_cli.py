@@ -170,3 +170,17 @@ def test_bench_inference_writes_json_and_prints_the_table(monkeypatch, tmp_path,
     assert main(["bench", "inference", "--json", "--out", str(tmp_path)]) == 0
     assert json.loads(capsys.readouterr().out) == result
     assert calls == [True, False]
+
+
+def test_calibrate_and_the_cli_warm_up_for_the_measured_tuning_length():
+    """evertcal.sampling.TUNE (its docstring gives the ESS-per-second measurement)."""
+    import inspect
+
+    from evertcal.calib.fit import calibrate
+    from evertcal.cli import build_parser
+    from evertcal.sampling import TUNE
+
+    assert TUNE == 500
+    assert inspect.signature(calibrate).parameters["tune"].default == TUNE
+    args = build_parser().parse_args(["calibrate", str(default_path()), "--out", "x.nc"])
+    assert args.tune == TUNE

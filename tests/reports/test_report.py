@@ -243,5 +243,6 @@ def test_seed_consistency_table_states_both_cvs_and_the_synthetic_caveat():
     # the seed's numbers (datasets.seed.collapse_consistency): CVs 4.0 % and 15.6 %
     assert "4.0%" in text and "15.6%" in text and "F(2, 2)" in text
     assert "bundled synthetic data" in text
+    assert "When the world is not the model" in text and "study power" in text
     other = ds.assign_attrs(sha256="another table")
     assert "bundled synthetic data" not in consistency_table(other)
