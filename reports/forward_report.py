@@ -175,12 +175,61 @@ def forward_section(results: dict, img_prefix: str = "") -> list[tuple[str, str]
         f'<img src="{img_prefix}forward_error_vs_time.png" alt="error against run time">'
         f'<img src="{img_prefix}forward_error_curve.png" alt="error curve of the fast evaluator">'
     )
-    return [
+    sections = [
         ("Solvers: error against run time", acc + plots),
         ("Speed targets", ratios),
         ("The seed's theoretical maximum displacement", seed),
         ("Numerical stability on stiff and extreme cases", stab),
     ]
+    large = _large_rotation(results)
+    if large:
+        sections.insert(2, ("Large rotation: the elastica's cost", large))
+    return sections
+
+
+def _large_rotation(results: dict) -> str:
+    """The elastica rows of the benchmark (absent from benchmarks saved before them)."""
+    e, w = results.get("elastica"), results.get("elastica_weight")
+    rows = []
+    if e is not None:
+        rows.append(
+            [
+                f"elastica_tip / tip_deflection (small rotation), {e['n']:.0e} wrinkled "
+                "configurations below Q_max",
+                f"{e['elastica_vs_small_ratio']:.1f}",
+                f"{e['elastica_seconds_per_eval'] * 1e6:.2f}",
+                f"{e['mean_iterations']:.1f} Newton steps (max {e['max_iterations']}); length "
+                f"equation residual at most {e['max_rel_residual']:.0e}",
+            ]
+        )
+    if w is not None:
+        rows.append(
+            [
+                f"with self-weight, measured from the sagging tube (two solves) / weightless "
+                f"elastica, {w['n']:.0e} configurations",
+                f"{w['weighted_vs_weightless_ratio']:.1f}",
+                f"{w['weighted_seconds'] / w['n'] * 1e6:.2f}",
+                f"{w['mean_evaluations']:.1f} integrations per solve (max {w['max_evaluations']})",
+            ]
+        )
+        rows.append(
+            [
+                "with self-weight, the totals (one solve) / weightless elastica",
+                f"{w['weighted_total_vs_weightless_ratio']:.1f}",
+                f"{w['weighted_seconds_per_eval'] * 1e6:.2f}",
+                "",
+            ]
+        )
+    if not rows:
+        return ""
+    load = [r for r in (e, w) if r is not None]
+    return table(["ratio (same run)", "measured", "µs per evaluation", "solver"], rows, left=1) + (
+        '<p class="note">Each ratio is timed best of several interleaved calls in one run '
+        f"(load average {min(r['loadavg_start'] for r in load):.2f} to "
+        f"{max(r['loadavg_end'] for r in load):.2f} on {load[0]['cpus']} CPUs). The "
+        "elastica's accuracy against an independent ODE solution is in the tests "
+        "(tests/forward/test_elastica.py, test_elastica_weight.py).</p>"
+    )
 
 
 def read(path) -> dict:

@@ -110,3 +110,34 @@ def test_bench_forward_saves_the_weight_results(tmp_path, capsys):
     assert w["n"] == 10**5
     assert 0 < w["weighted_vs_weightless_ratio"] < 50
     assert "tip_deflection with self-weight" in (tmp_path / "index.html").read_text()
+
+
+def test_report_shows_the_elastica_rows_where_the_benchmark_has_them(weight):
+    results = _results(weight)
+    assert "Large rotation: the elastica's cost" not in dict(
+        forward_report.forward_section(results)
+    )
+    common = {"n": 1000, "cpus": 2, "loadavg_start": 0.5, "loadavg_end": 1.25}
+    results["elastica"] = {
+        **common,
+        "elastica_vs_small_ratio": 31.4,
+        "elastica_seconds_per_eval": 2.5e-6,
+        "mean_iterations": 3.2,
+        "max_iterations": 7,
+        "max_rel_residual": 1e-15,
+    }
+    results["elastica_weight"] = {
+        **common,
+        "weighted_seconds": 0.012,
+        "weighted_vs_weightless_ratio": 6.3,
+        "weighted_total_vs_weightless_ratio": 4.8,
+        "weighted_seconds_per_eval": 7e-6,
+        "mean_evaluations": 7.1,
+        "max_evaluations": 12,
+    }
+    sections = forward_report.forward_section(results)
+    names = [name for name, _ in sections]
+    assert names.index("Large rotation: the elastica's cost") == 2
+    html = dict(sections)["Large rotation: the elastica's cost"]
+    for text in ("31.4", "2.50", "6.3", "12.00", "4.8", "7.00", "7.1 integrations", "0.50 to 1.25"):
+        assert text in html, text
