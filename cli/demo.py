@@ -60,8 +60,9 @@ def _cmd_demo(args) -> int:
     note(f"{ds.sizes['obs']} rows; scenes: {scenes}")
     # --fast: the quick-look choice of `evertcal bench inference`. The approximations
     # (Laplace, ADVI) misjudge the collapse scatter and P(collapse) near the collapse load
-    # by 0.1-0.3; two nutpie chains with full warm-up were within 0.05 sd of the reference
-    # at about 60 % of the default run's time (300 warm-up steps left nutpie unadapted).
+    # by 0.1-0.3; two nutpie chains were within 0.05 sd of the reference at about 60 % of
+    # the default run's time (measured at 1000 warm-up steps; 300 left nutpie unadapted).
+    # Both take the warm-up measured for calibrate (evertcal.sampling.TUNE).
     draws, tune, chains = (1000, TUNE, 2) if args.fast else (1000, TUNE, 4)
     runs = {}
     for law in COLLAPSE_LAWS:

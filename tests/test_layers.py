@@ -23,9 +23,10 @@ FOLDERS = {
     "cli": "cli",
 }
 # the top-level modules of src/evertcal: boundary utilities every layer may use
-# (atomic: file writes; jsonout: strict JSON), and the public helpers on top (testing
-# builds runs, so it sits above calib)
-UTILITIES = {"atomic", "jsonout", "__init__", "__version__"}
+# (atomic: file writes; jsonout: strict JSON; sampling: the sampler's defaults, shared by
+# the library and the command line), and the public helpers on top (testing builds runs,
+# so it sits above calib)
+UTILITIES = {"atomic", "jsonout", "sampling", "__init__", "__version__"}
 ALLOWED = {
     "forward": set(),
     "datasets": {"forward"},

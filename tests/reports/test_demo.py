@@ -38,8 +38,11 @@ def test_demo_runs_its_six_stages_and_writes_the_report(
     monkeypatch.setattr(crossval, "compare_cv", short_cv)
     out = tmp_path / "report"
     assert main(["demo", "--fast", "--out", str(out)]) == 0
-    # --fast: the inference benchmark's quick look, two nutpie chains with full warm-up
-    assert calls == [("load", 2, 1000, 1000), ("displacement", 2, 1000, 1000)]
+    # --fast: the inference benchmark's quick look, two nutpie chains with the measured
+    # warm-up of evertcal calibrate (evertcal.sampling.TUNE)
+    from evertcal.sampling import TUNE
+
+    assert calls == [("load", 2, 1000, TUNE), ("displacement", 2, 1000, TUNE)]
     captured = capsys.readouterr()
     for i in range(1, 7):
         assert f"[{i}/6]" in captured.err
