@@ -114,7 +114,7 @@ TUNE = 500
 NAIVE_DRAWS = 20
 
 FULL = {
-    "stages": {"chains": 4, "draws": 1000, "tune": CALIBRATE_TUNE},  # `evertcal calibrate`'s
+    "stages": {"chains": 4, "draws": 1000, "tune": CALIBRATE_TUNE},  # as `evertcal calibrate`
     "fast_nutpie": {"chains": 4, "draws": 1000, "tune": TUNE},
     "fast_pymc": {"chains": 4, "draws": 1000, "tune": TUNE},
     "naive": {"chains": 1, "draws": NAIVE_DRAWS, "tune": 0},

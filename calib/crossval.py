@@ -405,8 +405,8 @@ def _integrate_modulus(a, y, sigma, m, tau, bracket_fn, nodes, model=None):
     sig = sigma[..., None]
     if model is None:
         # sum_i (y_i - a_i e^-u)^2 = Syy - 2 e^-u Say + e^-2u Saa: the rows summed once,
-        # not at every node (exact algebra; the cancellation costs digits only below
-        # 1e-11 of sum y^2 / sigma^2, far under the score's Monte Carlo error)
+        # not at every node (exact algebra; rounding in the cancellation leaves about
+        # 1e-16 Syy / sigma^2 in the log-likelihood, far under the score's Monte Carlo error)
         e = np.exp(-u)
         syy, say, saa = (y * y).sum(-1), (a * y).sum(-1)[..., None], (a * a).sum(-1)[..., None]
         sq = np.maximum(syy - 2.0 * e * say + e * e * saa, 0.0)

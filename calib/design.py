@@ -101,7 +101,7 @@ def unsupported(run, candidates) -> str | None:
             f"errors in variables ({' and '.join(accurate)} accuracy > 0): the design's tube "
             "is scored at exact conditions"
         )
-    straight = sorted({c.construction for c in candidates} & {"straight"})
+    straight = any(c.construction == "straight" for c in candidates)
     if straight and s.straight_near_hinge != "scaled":
         return (
             f"straight_near_hinge={s.straight_near_hinge!r}: the design's straight tubes "

@@ -5,17 +5,29 @@ straight tubes keep the load law in both, as in the model) and a design of
 :mod:`evertcal.datasets.worlds` (``"seed"``, ``"high-pressure"``, ``"long"``),
 every replication draws one dataset from the world with that law and no other
 mechanism (the model's own family, so the question is power, not robustness),
-fits it under both laws with :func:`evertcal.calib.fit.calibrate` and compares
-the two runs with the machinery of ``evertcal compare``:
+and compares the two laws on it with the machinery of ``evertcal compare``.
+
+The comparison
+--------------
+By default (``PowerConfig.cv = "kfold:5"``, ``evertcal study power --cv kfold:5``)
+it is the exact grouped refits of ``evertcal compare --cv``
+(:func:`evertcal.calib.crossval.compare_cv`): each fold's tubes are scored as new
+tubes of their group after a refit of both laws without them, K refits per law and
+dataset, and the verdict is over the tubes the two laws treat apart (the everted
+ones), in total and per everted group. With ``cv="loo"`` the dataset is instead fitted
+under both laws with :func:`evertcal.calib.fit.calibrate` and compared by
 :func:`evertcal.calib.fit.compare` (PSIS-LOO of the collapse brackets) and
-:func:`evertcal.calib.comparison.compare_by_group` per material x construction.
+:func:`evertcal.calib.comparison.compare_by_group`; each replication then records
+whether PSIS-LOO was reliable for both runs (Pareto k below ArviZ's threshold,
+:func:`evertcal.calib.crossval.loo_reliability`). On these datasets it almost never
+is, which is why the refits are the default.
 
 Verdicts
 --------
 The comparison is *decisive* when the elpd difference between the two laws
-exceeds twice its standard error, |delta elpd| > 2 se (the paired se over
-observations that :func:`arviz.compare` reports; ``evertcal compare`` calls
-such a run "clearly preferred"). A replication is then
+exceeds twice its standard error, |delta elpd| > 2 se (the paired se over held-out
+specimens, or over observations for PSIS-LOO; ``evertcal compare`` calls such a run
+"clearly preferred"). A replication is then
 
 ``right``
     decisive, for the law that made the data;
@@ -24,20 +36,8 @@ such a run "clearly preferred"). A replication is then
 ``undecided``
     not decisive (``leaning`` records which law the difference favoured).
 
-The total verdict is over every collapse observation; the per-group verdicts
-are for the everted groups, where the two laws differ. Each replication also
-records whether PSIS-LOO was reliable for both runs (Pareto k below ArviZ's
-threshold, :func:`evertcal.calib.crossval.loo_reliability`): where it is not,
-the verdict rests on a broken approximation, and the fraction of such datasets
-is part of the result.
-
-With ``PowerConfig.cv`` ``"kfold:K"`` or ``"specimen"`` (``evertcal study power
---cv kfold:5``) the comparison is instead the exact grouped refits of ``evertcal
-compare --cv`` (:func:`evertcal.calib.crossval.compare_cv`: each fold's tubes
-scored as new tubes of their group after a refit without them), with the same
-two-standard-error rule on the total and per everted group; the two full fits
-and their PSIS-LOO are then not made. K refits per law and dataset.
-
+One compiled model per law
+--------------------------
 Every dataset of a study shares one experiment (the design's specimens, sweeps and
 step plans; only where each sweep ends moves), so the refits of all of them go
 through one compiled model per law and process (:mod:`evertcal.calib.refit`). Its
