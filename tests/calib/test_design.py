@@ -511,6 +511,17 @@ def test_study_resumes_in_its_folder_and_refuses_another_configuration(tmp_path,
         design_study.study(3, **kw, seed=5)
 
 
+def _two_law_design(ll: dict, n: int):
+    """A discriminate Design of one candidate from its log-likelihoods, every draw inner."""
+    return dc.Design(
+        candidates=[None],
+        names=["load", "displacement"],
+        probs=(0.5, 0.5),
+        ll=[ll],
+        inner=[np.arange(n)] * 2,
+    )
+
+
 def test_khat_counts_the_other_laws_evidence_and_an_unfittable_k():
     """For ``discriminate`` an outcome is flagged when its evidence under the other law is
     unreliable too; a k that cannot be fitted (NaN: one draw carries all the weight) is
@@ -521,26 +532,14 @@ def test_khat_counts_the_other_laws_evidence_and_an_unfittable_k():
     rng = np.random.default_rng(0)
     n_out, n = 4, 400
     ll = {key: rng.normal(0.0, 0.1, (n_out, n)) for key in ((0, 0), (0, 1), (1, 0), (1, 1))}
-    d = dc.Design(
-        candidates=[None],
-        names=["load", "displacement"],
-        probs=(0.5, 0.5),
-        ll=[ll],
-        inner=[np.arange(n)] * 2,
-    )
+    d = _two_law_design(ll, n)
     kmax, share = d.khat([0])
     assert share == 0.0 and kmax < 0.5
     one = np.full(n, -1e4)
     one[0] = 0.0  # the other law explains outcome 2 of law 1 at one draw only
     ll[(1, 0)][2] = one
     assert np.isnan(dc.psis(one[None])[1][0])
-    d = dc.Design(
-        candidates=[None],
-        names=["load", "displacement"],
-        probs=(0.5, 0.5),
-        ll=[ll],
-        inner=[np.arange(n)] * 2,
-    )
+    d = _two_law_design(ll, n)
     kmax, share = d.khat([0])
     assert kmax == np.inf and share == pytest.approx(1 / 8)  # 1 of 2 x 4 outcomes
     flags = design_refit.flagged_outcomes(d, 0, 1)
