@@ -59,6 +59,20 @@ Each specimen whose collapse the load law explains has its own collapse factor,
 log f_s = log collapse_factor[m, c] + collapse_scatter z'_s (over ``specimen``, or
 ``factor_specimen`` when only some specimens have one).
 
+Obstacle specimens
+------------------
+An obstacle tube's load is latent (``obstacle_u``), so its markers fix xi_L / s_s (the
+shape) and Q / E_s (the amplitude), and with Q = xi_L p R^3 / L only E_s / s_s: along
+log E_s - log s_s = const the data are flat. Under the scaled near-hinge law
+s_s = smoothmax(1, f_s) bends that ridge at f_s = 1 over a width of ``SMOOTH``, a kink
+that NUTS crosses only with tiny steps (5 times the bundled tubes: every draw at the
+tree-depth limit, 15 divergences). For the specimens with no known-load rows the model
+therefore samples v_s = log E_s - log s_s (``specimen_log_modulus_free``,
+v_s ~ Normal(log modulus[m] - log s_s, sigma_E), the same density as the centred one:
+the change of variables (log E_s, f_s) -> (v_s, f_s) has Jacobian 1) and keeps
+``specimen_log_modulus`` as a Deterministic. The posterior is the same; only its
+geometry changes.
+
 Deflection beyond the theoretical collapse
 ------------------------------------------
 Straight tubes in the seed held loads up to about 107 % of Q_max, where eq. 1
@@ -545,6 +559,20 @@ def _specimen_collapse_factors(
     return pm.Deterministic("specimen_collapse_factor", f_s, dims=dim)
 
 
+def _ratio_only(data: ModelData, settings: Settings) -> np.ndarray:
+    """The specimens whose data fix E_s / s_s alone: obstacle tubes without a known load.
+
+    An obstacle step's load is latent (``obstacle_u``): its markers fix xi_L / s_s and their
+    amplitude Q L^3 / (E_s ...) h, hence Q / E_s, so with Q = xi s_s p R^3 / L only
+    E_s / s_s is known. A specimen with known-load rows (tip, slope, profile) is not one.
+    """
+    if not data.obstacle:
+        return np.zeros(0, dtype=int)
+    known = [getattr(data, k)["spec"] for k in ("tip", "slope", "profile") if getattr(data, k)]
+    known = np.concatenate(known) if known else np.zeros(0, dtype=int)
+    return np.setdiff1d(np.unique(data.obstacle["step_spec"]), known)
+
+
 def _smoothmax1(f):
     import pytensor.tensor as pt
 
@@ -638,22 +666,9 @@ def build_model(data: ModelData, settings: Settings, functions=None, *, refit: b
             modulus = pm.Deterministic("modulus", ratio * data.tensile, dims="material")
         else:
             modulus = PRIORS["modulus"].pymc("modulus", dims="material")
-        if settings.specimen_modulus:
-            # centred: every specimen's deflections pin its own modulus, so the
-            # non-centred form mixes worse (bundled data, 4 x 1000 draws: minimum bulk
-            # ESS 228 non-centred, 747 centred, at the same wall time)
-            sigma_e = pm.HalfNormal("specimen_modulus_scatter", 0.15)
-            log_e = pm.Normal(
-                "specimen_log_modulus",
-                pt.log(modulus[data.spec_material]),
-                sigma_e,
-                dims="specimen",
-            )
-            e_s = pt.exp(log_e)
-        else:
-            e_s = modulus[data.spec_material]
         factor_cons = factor_constructions(data, settings)
         cf = cf_scatter = None
+        scaled = False
         scale_s = pt.ones(len(data.specimens))
         if factor_cons:
             # the load law's groups; under the load law they are all of ``construction``
@@ -686,6 +701,28 @@ def build_model(data: ModelData, settings: Settings, functions=None, *, refit: b
                 scale_s = _smoothmax1(f_s)
             elif scaled:
                 scale_s = pt.set_subtensor(scale_s[members], _smoothmax1(f_s))
+        if settings.specimen_modulus:
+            # centred: every specimen's deflections pin its own modulus, so the
+            # non-centred form mixes worse (bundled data, 4 x 1000 draws: minimum bulk
+            # ESS 228 non-centred, 747 centred, at the same wall time)
+            sigma_e = pm.HalfNormal("specimen_modulus_scatter", 0.15)
+            mu_e = pt.log(modulus[data.spec_material])
+            ratio_only = _ratio_only(data, settings)
+            if ratio_only.size and factor_cons and scaled:
+                # these specimens' data fix E_s / s_s alone (module docstring, "Obstacle
+                # specimens"): sample v_s = log E_s - log s_s, where the posterior is smooth
+                shift = pt.set_subtensor(
+                    pt.zeros(len(data.specimens))[ratio_only], pt.log(scale_s[ratio_only])
+                )
+                free = pm.Normal(
+                    "specimen_log_modulus_free", mu_e - shift, sigma_e, dims="specimen"
+                )
+                log_e = pm.Deterministic("specimen_log_modulus", free + shift, dims="specimen")
+            else:
+                log_e = pm.Normal("specimen_log_modulus", mu_e, sigma_e, dims="specimen")
+            e_s = pt.exp(log_e)
+        else:
+            e_s = modulus[data.spec_material]
         by_group = settings.noise_groups == "group"
         sigma = PRIORS["sigma"].pymc(
             "sigma", dims=("material", "construction") if by_group else "material"

@@ -436,3 +436,72 @@ def test_tip_noise_per_group_or_per_material(ds, groups, dims):
     want = stats.norm.logpdf(t["y"], mu, sd).sum()
     got = model.point_logps(point, round_vals=12)["tip"]
     np.testing.assert_allclose(got, want, rtol=1e-10)
+
+
+def _obstacle_models(ds, monkeypatch):
+    """The model on the bundled data, and the same model with every modulus centred."""
+    import evertcal.calib.model as model_module
+
+    data = prepare(ds)
+    new = build_model(data, Settings())
+    with monkeypatch.context() as m:
+        m.setattr(model_module, "_ratio_only", lambda data, settings: np.zeros(0, dtype=int))
+        centred = build_model(data, Settings())
+    return data, new, centred
+
+
+def test_obstacle_tubes_sample_the_ratio_their_data_fix(ds, monkeypatch):
+    from evertcal.calib.model import _ratio_only
+
+    data, new, centred = _obstacle_models(ds, monkeypatch)
+    # functions of the whole point
+    every = {"inputs": new.value_vars, "point_fn": True, "on_unused_input": "ignore"}
+    only = _ratio_only(data, Settings())
+    # the obstacle tubes have no known-load rows (the bundled data's obstacle scene)
+    names = np.asarray(data.specimens)[only]
+    assert only.size and all("obstacle" in n for n in names)
+    assert "specimen_log_modulus_free" in new.named_vars
+    assert "specimen_log_modulus_free" not in centred.named_vars
+    rng = np.random.default_rng(4)
+    point = new.initial_point()
+    for k in point:
+        point[k] = point[k] + rng.normal(0, 0.3, np.shape(point[k]))
+    # the straight obstacle tubes past the hinge scaling's kink (no bracket: f = 0.05 e^w)
+    straight = [i for i in only if data.constructions[data.spec_construction[i]] == "straight"]
+    assert straight
+    w = point["specimen_collapse_w"].copy()
+    w[straight] = np.log(1.1 / UNBOUNDED_STEP)
+    point["specimen_collapse_w"] = w
+    log_e = new.compile_fn(new.replace_rvs_by_values([new["specimen_log_modulus"]])[0], **every)(
+        point
+    )
+    f_s = new.compile_fn(new.replace_rvs_by_values([new["specimen_collapse_factor"]])[0], **every)(
+        point
+    )
+    np.testing.assert_allclose(f_s[straight], 1.1, rtol=1e-12)
+    # the shift is log s_s on those tubes alone
+    scale = 1 + SMOOTH * np.logaddexp(0, (f_s - 1) / SMOOTH)
+    shift = np.zeros(len(data.specimens))
+    shift[only] = np.log(scale[only])
+    assert np.abs(shift).max() > 1e-3
+    np.testing.assert_allclose(log_e - point["specimen_log_modulus_free"], shift, atol=1e-12)
+    # a change of variables with Jacobian 1: the joint log-density is the centred model's
+    other = {k: v for k, v in point.items() if k != "specimen_log_modulus_free"}
+    other["specimen_log_modulus"] = log_e
+    a, b = new.compile_logp()(point), centred.compile_logp()(other)
+    np.testing.assert_allclose(a, b, rtol=1e-10)
+    # and the obstacle markers see E_s / s_s only: moving an obstacle tube's collapse
+    # factor at a fixed v_s leaves their log-likelihood unchanged
+    moved = dict(point)
+    w = moved["specimen_collapse_w"].copy()
+    w[straight] = np.log(1.2 / UNBOUNDED_STEP)
+    moved["specimen_collapse_w"] = w
+    terms = new.compile_fn(
+        [new.logp(vars=[new["obstacle_marker"]]), new.logp(vars=[new["obstacle_tip"]])],
+        **every,
+    )
+    f_moved = new.compile_fn(
+        new.replace_rvs_by_values([new["specimen_collapse_factor"]])[0], **every
+    )(moved)
+    np.testing.assert_allclose(f_moved[straight], 1.2, rtol=1e-12)  # so s_s moves by 9 %
+    np.testing.assert_allclose(terms(moved), terms(point), rtol=1e-10)

@@ -84,10 +84,18 @@ def test_with_every_weight_1_the_refit_model_is_build_models(ds, settings):
         np.testing.assert_allclose(gb, ga, rtol=1e-7, atol=1e-9 * np.abs(ga).max())
 
 
+def _modulus_key(point):
+    """The specimens' free log-modulus variable: with obstacle tubes in the data it is
+    ``specimen_log_modulus_free`` (log E_s itself for every tube with known-load rows)."""
+    free = "specimen_log_modulus_free"
+    return free if free in point else "specimen_log_modulus"
+
+
 def _left_out_point(full_point, data, k, j):
     """The point of the model without specimen k (j-th of those with a collapse factor)."""
     out = dict(full_point)
-    out["specimen_log_modulus"] = np.delete(full_point["specimen_log_modulus"], k)
+    key = _modulus_key(full_point)
+    out[key] = np.delete(full_point[key], k)
     out["specimen_collapse_w"] = np.delete(full_point["specimen_collapse_w"], j)
     return out
 
@@ -118,7 +126,7 @@ def test_a_left_out_specimen_adds_only_its_prior(ds, settings):
     fn = pytensor.function(refit.value_vars, outs, mode="FAST_COMPILE", on_unused_input="ignore")
     vals = dict(zip(names, fn(**point), strict=True))
     m, c = data.spec_material[k], data.spec_construction[k]
-    log_e = point["specimen_log_modulus"][k]
+    log_e = point[_modulus_key(point)][k]  # a load-sweep tube: its v_s is log E_s
     prior = stats.norm.logpdf(log_e, np.log(vals["modulus"][m]), vals["specimen_modulus_scatter"])
     w = point["specimen_collapse_w"][j]
     f = UNBOUNDED_STEP * np.exp(w)  # no bracket: f = 0.05 exp(w) on (0, inf)
