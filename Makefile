@@ -16,11 +16,12 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/evertcal demo --out out/report
 
-## test: ruff lint and format checks, then the whole test suite (slow tests included)
+## test: ruff lint and format checks, then the whole test suite (slow tests included), on
+## every CPU (pytest-xdist; tests/conftest.py keeps each file's tests on one worker)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/python -m pytest --durations=20
+	$(BIN)/python -m pytest -n auto --dist loadgroup --durations=20
 
 ## bench: every benchmark, ratios against baselines measured in the same run
 bench: $(STAMP)

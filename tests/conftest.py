@@ -272,3 +272,29 @@ def pytest_runtest_protocol(item, nextitem):
             return (yield)
     finally:
         _RUNNING["item"] = None
+
+
+# --- two workers: `pytest -n auto --dist loadgroup` ----------------------------------------------
+#
+# `make test` runs the suite on every CPU with pytest-xdist. Its "loadgroup" scheduler keeps the
+# tests of one group on one worker, so that a module's fixtures (a model compiled once, a short
+# fit) are built once, not on every worker. A group is a test file, except the report tests:
+# their session fixtures (tests/reports/conftest.py: two sampled runs and the report written
+# from them) serve every file of that folder, so the folder is one group.
+SHARED_FOLDERS = ("reports",)
+"""Folders under tests/ whose session fixtures serve all their files: one xdist group each."""
+
+
+def _group(item) -> str:
+    from pathlib import Path
+
+    path = Path(str(item.path)).resolve()
+    rel = path.relative_to(Path(__file__).resolve().parent)
+    if rel.parts[0] in SHARED_FOLDERS:
+        return rel.parts[0]
+    return rel.as_posix()
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(_group(item)))
