@@ -9,6 +9,8 @@ or ``reports`` imports this package. One module per thing measured, each with a
   the seed's theoretical maxima and the stability checks;
 - :mod:`~evertcal.bench.calibrate`: the compiled model against the naive
   baseline of :mod:`~evertcal.bench.naive` (quadrature Ops, finite differences);
+  with ``--scale``, :mod:`~evertcal.bench.scale`: cost and convergence against data
+  size, 1x, 5x and 20x the bundled tubes (``bench_calibrate_scale.json``);
 - :mod:`~evertcal.bench.inference`: NUTS and the approximations against a long
   NUTS reference;
 - :mod:`~evertcal.bench.sweep`: design-sweep scaling and memory on dask;

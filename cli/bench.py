@@ -33,8 +33,30 @@ def register(sub) -> None:
         help="sweep only: evaluations of the large sweep (default 1e9, or 0 with --quick); "
         "0 skips it",
     )
+    p.add_argument(
+        "--scale",
+        nargs="?",
+        const="default",
+        default=None,
+        metavar="FACTORS",
+        help="calibrate only: cost and convergence against data size, at these multiples of "
+        "the bundled tubes (comma-separated; default 1,5,20, or 1,2 with --quick)",
+    )
     add_json(p, help="print JSON (forward: the accuracy rows; the others: all results)")
     p.set_defaults(func=_cmd_bench)
+
+
+def _factors(text: str) -> tuple[int, ...] | None:
+    """``--scale``'s value: None for the default factors, else the integers given."""
+    if text == "default":
+        return None
+    try:
+        out = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        out = ()
+    if not out or min(out) < 1:
+        raise ValueError(f"--scale must be comma-separated integers >= 1, got {text!r}")
+    return out
 
 
 def _cmd_bench(args) -> int:
@@ -51,7 +73,19 @@ def _cmd_bench(args) -> int:
         _print_forward_bench(results)
         print(f"\nreport: {index}")
         return 0
-    if args.what == "calibrate":
+    if args.scale is not None and args.what != "calibrate":
+        raise ValueError(f"--scale is an option of 'bench calibrate', not of {args.what!r}")
+    name = args.what
+    if args.what == "calibrate" and args.scale is not None:
+        from ..bench import scale as module
+
+        factors = _factors(args.scale)
+        results = module.run(quick=args.quick, factors=factors, progress=progress)
+        name = "calibrate_scale"
+
+        def show(r):
+            print(module.format_table(r))
+    elif args.what == "calibrate":
         from ..bench import calibrate as module
 
         results = module.run(quick=args.quick, progress=progress)
@@ -92,7 +126,7 @@ def _cmd_bench(args) -> int:
         show = _print_ops_bench
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    path = out / f"bench_{args.what}.json"
+    path = out / f"bench_{name}.json"
     write_json(results, path)
     if args.json:
         print(dumps(results))
