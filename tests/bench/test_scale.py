@@ -104,15 +104,40 @@ def test_scale_factors_are_checked(text, tmp_path, capsys):
     assert not any(tmp_path.iterdir())  # nothing measured, nothing written
 
 
-@pytest.mark.slow
-def test_a_small_scale_run_measures_both_sizes_against_the_first(tmp_path, capsys):
-    argv = ["bench", "calibrate", "--scale", "2", "--quick", "--out", str(tmp_path)]
-    assert cli.main(argv) == 0
+def test_cli_writes_the_results_and_prints_the_table(tmp_path, capsys, monkeypatch):
+    seen = {}
+
+    def fake_run(quick=False, factors=None, progress=print):
+        seen.update(quick=quick, factors=factors)
+        rows = [_row(1, 1264, 50.0), _row(5, 6292, 400.0)]
+        for r in rows:
+            r.update(wall_ratio=r["wall_s"] / 50.0, rows_ratio=r["rows"] / 1264)
+            r.update(converged=True, within_budget=r["wall_ratio"] <= 20.0)
+        return {
+            "spec": {"draws": 1000, "tune": 500, "chains": 4},
+            "criteria": {"max_r_hat": 1.01, "min_ess_bulk": 400.0, "budget": 20.0},
+            "rows": rows,
+        }
+
+    monkeypatch.setattr(scale, "run", fake_run)
+    assert cli.main(["bench", "calibrate", "--scale", "5", "--out", str(tmp_path)]) == 0
+    assert seen == {"quick": False, "factors": (5,)}
     out = capsys.readouterr().out
-    assert "calibration cost against data size" in out
-    results = json.loads((tmp_path / "bench_calibrate_scale.json").read_text())
+    assert "calibration cost against data size" in out and "bench_calibrate_scale.json" in out
+    saved = json.loads((tmp_path / "bench_calibrate_scale.json").read_text())
+    assert [r["factor"] for r in saved["rows"]] == [1, 5]
+    # the default factors when none are given
+    assert cli.main(["bench", "calibrate", "--scale", "--out", str(tmp_path)]) == 0
+    assert seen["factors"] is None
+
+
+@pytest.mark.slow
+def test_a_small_scale_run_measures_both_sizes_against_the_first():
+    # a few steps only: the numbers are the benchmark's to measure, the bookkeeping is ours
+    results = scale.run(factors=(2,), draws=30, tune=30, chains=2, progress=lambda m: None)
     rows = results["rows"]
     assert [r["factor"] for r in rows] == [1, 2]  # 1x always first: the baseline
+    assert results["spec"] == {"draws": 30, "tune": 30, "chains": 2}
     assert rows[0]["wall_ratio"] == 1.0 and rows[0]["rows_ratio"] == 1.0
     assert rows[1]["rows_ratio"] == pytest.approx(2.0, rel=0.05)
     assert rows[1]["wall_ratio"] == pytest.approx(rows[1]["wall_s"] / rows[0]["wall_s"])
