@@ -37,6 +37,15 @@ refit. The 3 s target is not met: sampling itself, 2 x 1000 steps of 15 leapfrog
 took 11-15 s of CPU, about 6-7 s of wall on two idle cores. A second process building
 the same structure compiled again (302 s against 196 s): no hit in the on-disk cache,
 so a cache across processes needs more than PyTensor's numba cache.
+
+Measured again on an idle 2-CPU machine (load average 0.9-1.1): today's path 9.1-12.4 s
+per refit (a third fit 67.5 s, one chain unadapted at 519 steps per draw), the refit
+path 5.3-7.1 s wall (9.5-11.0 s CPU) at 15 steps per draw; ratio 5.0 (3.4 in CPU); the
+one compile 27.4 s, a second process 23.8 s. Of the refit's 96,642 leapfrog steps the
+warm-up took 81,642, 50,000 of them in its first 100 iterations. One logp and gradient
+costs about 100 us, so the sampling is the warm-up's length, not the model's cost.
+nutpie (0.16) builds its logp as a ``numba.cfunc`` over dynamic globals, which numba does
+not cache on disk: the cross-process cache is the sampler's to allow.
 """
 
 from __future__ import annotations
