@@ -102,11 +102,11 @@ def run(
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
             spec[name] = value
-    chosen = tuple(QUICK["factors"] if quick else FACTORS) if factors is None else factors
-    chosen = tuple(sorted({1, *(int(k) for k in chosen)}))
+    chosen = tuple(QUICK["factors"] if quick else FACTORS) if factors is None else tuple(factors)
     for k in chosen:
-        if k < 1:
+        if not isinstance(k, int | np.integer) or isinstance(k, bool) or k < 1:
             raise ValueError(f"factors must be integers >= 1, got {factors!r}")
+    chosen = tuple(sorted({1, *(int(k) for k in chosen)}))
     rows = []
     for k in chosen:
         progress(f"scale {k}x: generating the table")

@@ -559,7 +559,7 @@ def _specimen_collapse_factors(
     return pm.Deterministic("specimen_collapse_factor", f_s, dims=dim)
 
 
-def _ratio_only(data: ModelData, settings: Settings) -> np.ndarray:
+def _ratio_only(data: ModelData) -> np.ndarray:
     """The specimens whose data fix E_s / s_s alone: obstacle tubes without a known load.
 
     An obstacle step's load is latent (``obstacle_u``): its markers fix xi_L / s_s and their
@@ -707,7 +707,7 @@ def build_model(data: ModelData, settings: Settings, functions=None, *, refit: b
             # ESS 228 non-centred, 747 centred, at the same wall time)
             sigma_e = pm.HalfNormal("specimen_modulus_scatter", 0.15)
             mu_e = pt.log(modulus[data.spec_material])
-            ratio_only = _ratio_only(data, settings)
+            ratio_only = _ratio_only(data)
             if ratio_only.size and factor_cons and scaled:
                 # these specimens' data fix E_s / s_s alone (module docstring, "Obstacle
                 # specimens"): sample v_s = log E_s - log s_s, where the posterior is smooth

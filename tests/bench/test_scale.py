@@ -40,6 +40,7 @@ def test_a_bad_factor_is_refused(factor):
     ("kwargs", "match"),
     [
         ({"factors": (0, 5)}, r"factors must be integers >= 1, got \(0, 5\)"),
+        ({"factors": (1.5,)}, r"factors must be integers >= 1, got \(1.5,\)"),
         ({"draws": 0}, "draws must be an integer >= 1, got 0"),
         ({"tune": 2.5}, "tune must be an integer >= 1, got 2.5"),
         ({"chains": True}, "chains must be an integer >= 1, got True"),

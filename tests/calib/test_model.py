@@ -445,7 +445,7 @@ def _obstacle_models(ds, monkeypatch):
     data = prepare(ds)
     new = build_model(data, Settings())
     with monkeypatch.context() as m:
-        m.setattr(model_module, "_ratio_only", lambda data, settings: np.zeros(0, dtype=int))
+        m.setattr(model_module, "_ratio_only", lambda data: np.zeros(0, dtype=int))
         centred = build_model(data, Settings())
     return data, new, centred
 
@@ -456,7 +456,7 @@ def test_obstacle_tubes_sample_the_ratio_their_data_fix(ds, monkeypatch):
     data, new, centred = _obstacle_models(ds, monkeypatch)
     # functions of the whole point
     every = {"inputs": new.value_vars, "point_fn": True, "on_unused_input": "ignore"}
-    only = _ratio_only(data, Settings())
+    only = _ratio_only(data)
     # the obstacle tubes have no known-load rows (the bundled data's obstacle scene)
     names = np.asarray(data.specimens)[only]
     assert only.size and all("obstacle" in n for n in names)
