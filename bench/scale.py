@@ -42,12 +42,16 @@ RHAT_MAX, ESS_MIN = 1.01, 400.0
 MAX_DEPTH = 10  # nutpie's default tree-depth limit (1023 leapfrog steps)
 
 
+def _positive_int(value) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool) and value >= 1
+
+
 def dataset(factor: int, seed: int = 0):
     """The generator's table at ``factor`` times the bundled tubes, loaded and validated."""
     from ..datasets import load
     from ..datasets.synthetic import generate, materials_frame
 
-    if not isinstance(factor, int | np.integer) or isinstance(factor, bool) or factor < 1:
+    if not _positive_int(factor):
         raise ValueError(f"factor must be an integer >= 1, got {factor!r}")
     frame, _ = generate(seed, n_specimens=3 * int(factor), n_marker_specimens=2 * int(factor))
     return load(frame, materials=materials_frame())
@@ -99,13 +103,12 @@ def run(
         spec = {k: QUICK[k] for k in spec}
     for name, value in (("draws", draws), ("tune", tune), ("chains", chains)):
         if value is not None:
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            if not _positive_int(value):
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-            spec[name] = value
+            spec[name] = int(value)
     chosen = tuple(QUICK["factors"] if quick else FACTORS) if factors is None else tuple(factors)
-    for k in chosen:
-        if not isinstance(k, int | np.integer) or isinstance(k, bool) or k < 1:
-            raise ValueError(f"factors must be integers >= 1, got {factors!r}")
+    if not all(_positive_int(k) for k in chosen):
+        raise ValueError(f"factors must be integers >= 1, got {factors!r}")
     chosen = tuple(sorted({1, *(int(k) for k in chosen)}))
     rows = []
     for k in chosen:
@@ -128,7 +131,7 @@ def run(
             "specimens": n_spec,
             "load_s": load_s,
             "wall_s": wall,
-            **{f"{s}": float(v) for s, v in stages.items()},
+            **{s: float(v) for s, v in stages.items()},
             **_convergence(tree),
         }
         rows.append(row)

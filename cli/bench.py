@@ -60,6 +60,8 @@ def _factors(text: str) -> tuple[int, ...] | None:
 
 
 def _cmd_bench(args) -> int:
+    if args.scale is not None and args.what != "calibrate":
+        raise ValueError(f"--scale is an option of 'bench calibrate', not of {args.what!r}")
     progress = (lambda *a: None) if args.json else (lambda m: print(m, file=sys.stderr))
     if args.what == "forward":
         from ..bench import forward as module
@@ -73,8 +75,6 @@ def _cmd_bench(args) -> int:
         _print_forward_bench(results)
         print(f"\nreport: {index}")
         return 0
-    if args.scale is not None and args.what != "calibrate":
-        raise ValueError(f"--scale is an option of 'bench calibrate', not of {args.what!r}")
     name = args.what
     if args.what == "calibrate" and args.scale is not None:
         from ..bench import scale as module

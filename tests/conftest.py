@@ -288,11 +288,12 @@ SHARED_FOLDERS = ("reports",)
 def _group(item) -> str:
     from pathlib import Path
 
-    path = Path(str(item.path)).resolve()
-    rel = path.relative_to(Path(__file__).resolve().parent)
-    if rel.parts[0] in SHARED_FOLDERS:
-        return rel.parts[0]
-    return rel.as_posix()
+    path = item.path.resolve()
+    here = Path(__file__).resolve().parent
+    if not path.is_relative_to(here):  # a test collected from elsewhere: its own file
+        return str(path)
+    rel = path.relative_to(here)
+    return rel.parts[0] if rel.parts[0] in SHARED_FOLDERS else rel.as_posix()
 
 
 def pytest_collection_modifyitems(config, items):

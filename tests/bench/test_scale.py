@@ -90,10 +90,13 @@ def test_table_names_the_criteria_and_each_verdict():
     assert lines[2].split()[-3:] == ["yes", "yes", "obstacle_u"]
 
 
-def test_scale_is_refused_for_other_benchmarks(capsys):
+@pytest.mark.parametrize("what", ["refit", "forward"])
+def test_scale_is_refused_for_other_benchmarks(what, tmp_path, capsys):
     with pytest.raises(SystemExit):
-        cli.main(["bench", "refit", "--scale"])
-    assert "--scale is an option of 'bench calibrate', not of 'refit'" in capsys.readouterr().err
+        cli.main(["bench", what, "--scale", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert f"--scale is an option of 'bench calibrate', not of {what!r}" in err
+    assert not any(tmp_path.iterdir())  # refused before any benchmark ran
 
 
 @pytest.mark.parametrize("text", ["", "1,x", "0,5", "-1"])
